@@ -1,0 +1,18 @@
+"""ocp_chained: optimal control of chained-form, nonholonomic and underactuated systems.
+
+The public API:
+
+- :func:`load_problem` / :class:`Problem`: problem files (TOML) and validation.
+- :mod:`ocp_chained.models`: symbolic CasADi models and their chained-form transforms.
+"""
+from importlib.metadata import PackageNotFoundError, version
+
+from .problem import Problem, ProblemError, load_problem
+from .resources import builtin_names
+
+try:
+    __version__ = version("ocp_chained")
+except PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0.1.0"
+
+__all__ = ["Problem", "ProblemError", "load_problem", "builtin_names", "__version__"]

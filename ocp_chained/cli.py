@@ -1,0 +1,115 @@
+"""The ``ocp-chained`` command line.
+
+Exit status: 0 success; 2 bad input (one line on stderr naming the field, no traceback);
+3 the solver did not converge (results are still written, with the status).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from . import __version__
+from .problem import load_problem
+from .resources import builtin_names, builtin_path
+
+EXIT_OK, EXIT_USAGE, EXIT_NOT_CONVERGED = 0, 2, 3
+
+
+class UsageError(Exception):
+    """A user error the CLI reports in one line with exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line instead of usage + message
+        raise UsageError(f"{self.prog}: {message} (see --help)")
+
+
+def parse_sets(items):
+    """``["a.b=JSON", ...]`` -> ``{"a.b": value}``; a value that is not JSON is a string."""
+    out = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise UsageError(f"--set {item!r}: expected KEY=VALUE, e.g. horizon.tf=3")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        out[key.strip()] = value
+    return out
+
+
+def _description(kind, name):
+    import tomllib
+    try:
+        return tomllib.loads(builtin_path(kind, name).read_text()).get("description", "")
+    except (OSError, tomllib.TOMLDecodeError):
+        return ""
+
+
+def cmd_list(args):
+    from .laws import law_names
+    rows = [("problem", n, _description("problems", n)) for n in builtin_names("problems")]
+    rows += [("law", n, doc) for n, doc in law_names().items()]
+    rows += [("preset", n, _description("solvers", n)) for n in builtin_names("solvers")]
+    width = max(len(n) for _, n, _ in rows)
+    for kind, name, desc in rows:
+        print(f"{kind:8s}{name:{width}s}  {desc}".rstrip())
+    return EXIT_OK
+
+
+def cmd_show(args):
+    problem = load_problem(args.problem, parse_sets(args.set))
+    print(problem.to_json())
+    return EXIT_OK
+
+
+def _add_problem_args(p):
+    p.add_argument("problem", metavar="PROBLEM",
+                   help="a built-in problem name (see 'ocp-chained list') or a path to a TOML file")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a dotted key of the problem file with a JSON value "
+                        "(repeatable), e.g. --set horizon.tf=3 --set boundary.xf=[0,0,2.5]")
+
+
+def build_parser():
+    parser = _Parser(prog="ocp-chained",
+                     description="Optimal control of chained-form, nonholonomic and underactuated "
+                                 "systems: true optima by collocation, and feedback laws compared with them.")
+    parser.add_argument("--version", action="version", version=f"ocp-chained {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    p = sub.add_parser("list", help="list built-in problems, feedback laws and solver presets",
+                       description="List built-in problems, feedback laws and solver presets, one per line.")
+    p.set_defaults(func=cmd_list)
+    p = sub.add_parser("show", help="print a validated problem with its defaults resolved",
+                       description="Validate a problem and print it, defaults resolved, as JSON.")
+    _add_problem_args(p)
+    p.set_defaults(func=cmd_show)
+    return parser
+
+
+def main(argv=None):
+    """Entry point of the ``ocp-chained`` console script."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return EXIT_USAGE
+        return args.func(args)
+    except (UsageError, ValueError, OSError) as exc:
+        print(f"ocp-chained: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("ocp-chained: interrupted", file=sys.stderr)
+        return 130
+
+
+def _one_line(exc):
+    text = str(exc) if str(exc) else type(exc).__name__
+    return " ".join(text.split())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,42 @@
+"""Symbolic model library: a registry from model kind to factory.
+
+Each factory takes keyword parameters and returns a :class:`~ocp_chained.models.base.Model`.
+"""
+from __future__ import annotations
+
+from .base import Model, Transform, build_model, conventional_error_system
+
+_REGISTRY = {}
+
+
+def register(kind):
+    """Decorator: register ``factory(**params) -> Model`` under ``kind``."""
+    def deco(factory):
+        _REGISTRY[kind] = factory
+        return factory
+    return deco
+
+
+def model_kinds():
+    """Names of the registered model kinds, sorted."""
+    return sorted(_REGISTRY)
+
+
+def get_model(kind, **params) -> Model:
+    """Build the model ``kind`` with the given parameters.
+
+    Raises
+    ------
+    ValueError
+        For an unknown kind (the message lists the known ones) or bad parameters.
+    """
+    if kind not in _REGISTRY:
+        raise ValueError(f"model.kind: unknown model {kind!r}; expected one of {model_kinds()}")
+    return _REGISTRY[kind](**params)
+
+
+# Importing the families fills the registry.
+from . import chained, custom, second_order, vehicles  # noqa: E402,F401
+
+__all__ = ["Model", "Transform", "build_model", "conventional_error_system", "get_model",
+           "model_kinds", "register"]

@@ -1,0 +1,479 @@
+"""Problem files: loading, ``--set`` overrides, validation, and the :class:`Problem` object.
+
+A problem is an optimal-control problem
+
+    minimise  J = 1/2 ∫_{t0}^{tf} (x'Qx + u'Ru) dt + 1/2 x(tf)' S x(tf)      (papers' eq. 4)
+    subject to x' = f(t, x, u),  x(t0) = x0,  [x(tf) = xf],  bounds.
+
+For a tracking problem (a ``[reference]`` table) ``x`` is the tracking error of the model
+with respect to the reference ``x_d`` driven by ``u_d(t)``, and ``u`` is the feedback part
+``v = u - u_d``. Problem files are TOML; every string that denotes a number or a formula is
+compiled by :mod:`ocp_chained.expressions`, never evaluated as Python.
+"""
+from __future__ import annotations
+
+import copy
+import inspect
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from . import expressions
+from .models import get_model, model_kinds
+from .models import _REGISTRY as _MODEL_FACTORIES
+from .reference import Reference
+from .resources import builtin_names, builtin_path
+
+__all__ = ["Problem", "ProblemError", "load_problem", "apply_overrides"]
+
+
+class ProblemError(ValueError):
+    """Invalid problem data. ``field`` is the dotted key at fault."""
+
+    def __init__(self, field, message):
+        super().__init__(f"{field}: {message}")
+        self.field = field
+
+
+# Schema: table -> {key: required?}. Unknown keys anywhere are errors (typo protection).
+_SCHEMA = {
+    "": {"name": False, "description": False, "model": True, "horizon": True,
+         "boundary": True, "cost": True, "reference": False, "physical": False,
+         "bounds": False, "mesh": False},
+    "model": {"kind": True, "params": False, "error": False, "states": False,
+              "inputs": False, "dynamics": False, "outputs": False},
+    "physical": {"kind": True, "params": False},
+    "horizon": {"t0": False, "tf": True},
+    "boundary": {"x0": False, "plant_x0": False, "xf": False},
+    "cost": {"Q": False, "R": True, "terminal": False},
+    "reference": {"u": True, "x0": False},
+    "bounds": {"u_min": False, "u_max": False, "x_min": False, "x_max": False},
+    "mesh": {"N": False, "degree": False, "scheme": False},
+}
+_CUSTOM_KEYS = ("states", "inputs", "dynamics", "outputs")
+SCHEMES = ("radau", "legendre")
+
+
+# ---------------------------------------------------------------------------------------
+# Loading and overrides
+# ---------------------------------------------------------------------------------------
+def load_problem(name_or_path, overrides=None):
+    """Load, override and validate a problem.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like or dict
+        A built-in problem name (see ``ocp-chained list``), a path to a TOML file, or an
+        already parsed problem dictionary.
+    overrides : dict, optional
+        Dotted key -> value, applied before validation, e.g.
+        ``{"horizon.tf": 3, "boundary.xf": [0, 0, 2.5]}``.
+
+    Returns
+    -------
+    Problem
+
+    Raises
+    ------
+    ProblemError
+        With a message that names the offending field.
+    """
+    if isinstance(name_or_path, dict):
+        data, name, source = copy.deepcopy(name_or_path), name_or_path.get("name", "problem"), None
+    else:
+        path = _resolve(name_or_path)
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError as exc:
+            raise ProblemError(str(path), f"not valid TOML: {exc}") from None
+        except UnicodeDecodeError:
+            raise ProblemError(str(path), "not a UTF-8 text file") from None
+        name, source = data.get("name", path.stem), path
+    data = apply_overrides(data, overrides or {})
+    return Problem(data, name=name, source=source)
+
+
+def _resolve(name_or_path):
+    text = str(name_or_path)
+    path = Path(text)
+    if path.suffix == ".toml" or path.parent != Path(".") or path.is_file():
+        if not path.is_file():
+            raise ProblemError("PROBLEM", f"no such problem file {text!r}")
+        return path
+    builtin = builtin_path("problems", text)
+    if builtin is None:
+        raise ProblemError("PROBLEM", f"unknown problem {text!r}; built-in problems are "
+                           f"{sorted(builtin_names('problems'))} (or give a path to a .toml file)")
+    return builtin
+
+
+def apply_overrides(data, overrides):
+    """Return a copy of ``data`` with dotted-key ``overrides`` applied.
+
+    Intermediate tables are created as needed; setting a key inside a non-table value is
+    an error naming the key.
+    """
+    data = copy.deepcopy(data)
+    for key, value in overrides.items():
+        parts = key.split(".")
+        if not key or any(not p for p in parts):
+            raise ProblemError(key, "expected a dotted key such as horizon.tf")
+        node = data
+        for i, part in enumerate(parts[:-1]):
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise ProblemError(".".join(parts[:i + 1]), "is a value, not a table; cannot set "
+                                   f"{key!r} inside it")
+            node = child
+        node[parts[-1]] = copy.deepcopy(value)
+    return data
+
+
+# ---------------------------------------------------------------------------------------
+# Field validators
+# ---------------------------------------------------------------------------------------
+def _check_keys(data, table):
+    if not isinstance(data, dict):
+        raise ProblemError(table or "problem", f"expected a table, got {type(data).__name__}")
+    schema = _SCHEMA[table]
+    prefix = f"{table}." if table else ""
+    for key in data:
+        if key not in schema:
+            raise ProblemError(prefix + key, f"unknown key; expected one of {sorted(schema)}")
+    for key, required in schema.items():
+        if required and key not in data:
+            raise ProblemError(prefix + key, "missing required key")
+
+
+def _number(value, field, allow_inf=False):
+    if isinstance(value, float) and math.isinf(value) and allow_inf:
+        return value
+    return expressions.constant(value, field)
+
+
+def _vector(value, n, field, allow_inf=False):
+    if not isinstance(value, (list, tuple)):
+        raise ProblemError(field, f"expected a list of {n} numbers, got {value!r}")
+    if len(value) != n:
+        raise ProblemError(field, f"expected {n} entries (the dimension), got {len(value)}")
+    return np.array([_number(v, f"{field}[{i}]", allow_inf) for i, v in enumerate(value)])
+
+
+def _weight(value, n, field, definite):
+    """A diagonal list or a full n x n matrix; symmetric and semi-/definite."""
+    if isinstance(value, (list, tuple)) and value and all(isinstance(r, (list, tuple)) for r in value):
+        if len(value) != n or any(len(r) != n for r in value):
+            raise ProblemError(field, f"expected a {n}x{n} matrix or a diagonal list of {n} numbers")
+        M = np.array([[_number(v, f"{field}[{i}][{j}]") for j, v in enumerate(r)]
+                      for i, r in enumerate(value)])
+    else:
+        M = np.diag(_vector(value, n, field))
+    scale = max(1.0, np.abs(M).max())
+    if np.abs(M - M.T).max() > 1e-12 * scale:
+        raise ProblemError(field, "must be symmetric")
+    lam = np.linalg.eigvalsh(M).min() if n else 0.0
+    if definite and lam <= 1e-12 * scale:
+        raise ProblemError(field, f"must be positive definite (smallest eigenvalue {lam:.3g})")
+    if not definite and lam < -1e-12 * scale:
+        raise ProblemError(field, f"must be positive semidefinite (smallest eigenvalue {lam:.3g})")
+    return M
+
+
+def _factory_params(kind, params, field):
+    """Check ``params`` against the model factory's signature."""
+    if not isinstance(params, dict):
+        raise ProblemError(field, f"expected a table of parameters, got {params!r}")
+    sig = inspect.signature(_MODEL_FACTORIES[kind])
+    allowed = [p for p in sig.parameters if kind != "custom" or p == "params"]
+    if kind == "custom":
+        return params
+    for key in params:
+        if key not in allowed:
+            raise ProblemError(f"{field}.{key}", f"unknown parameter of model {kind!r}; "
+                               f"expected one of {allowed}")
+    out = {}
+    for key, value in params.items():
+        if isinstance(value, list):  # structural parameters such as chain lengths
+            out[key] = value
+        elif isinstance(value, int) and not isinstance(value, bool):
+            out[key] = value
+        else:
+            out[key] = _number(value, f"{field}.{key}")
+    return out
+
+
+def _build_model(table, field):
+    kind = table["kind"]
+    if not isinstance(kind, str) or kind not in model_kinds():
+        raise ProblemError(f"{field}.kind", f"unknown model kind {kind!r}; expected one of {model_kinds()}")
+    params = _factory_params(kind, table.get("params", {}), f"{field}.params")
+    extra = {k: table[k] for k in _CUSTOM_KEYS if k in table}
+    if kind == "custom":
+        for key in ("states", "inputs", "dynamics"):
+            if key not in table:
+                raise ProblemError(f"{field}.{key}", "missing required key for a custom model")
+    elif extra:
+        raise ProblemError(f"{field}.{next(iter(extra))}", "only a custom model takes this key")
+    try:
+        if kind == "custom":
+            return get_model(kind, params=params, **extra)
+        return get_model(kind, **params)
+    except ProblemError:
+        raise
+    except ValueError as exc:  # factories name their field in the message
+        msg = str(exc)
+        if not msg.startswith(field):
+            msg = f"{field}: {msg}"
+        raise ProblemError(msg.split(":", 1)[0], msg.split(":", 1)[1].strip()) from None
+
+
+# ---------------------------------------------------------------------------------------
+# The Problem object
+# ---------------------------------------------------------------------------------------
+class Problem:
+    """A validated optimal-control problem.
+
+    Parameters
+    ----------
+    data : dict
+        The problem dictionary (as parsed from TOML, overrides applied).
+    name : str, optional
+        A short name (the file stem for a file).
+    source : path-like, optional
+        Where the data came from.
+
+    Attributes
+    ----------
+    name : str
+    model : Model
+        The model whose state (or tracking error) is ``x``.
+    physical : Model or None
+        A physical plant with a transform into ``model``'s coordinates, for simulation.
+    reference : Reference or None
+        The reference of a tracking problem.
+    error : str or None
+        The tracking-error definition (``"group"`` or ``"conventional"``).
+    t0, tf : float
+    x0 : ndarray
+        Initial state (tracking error for tracking problems).
+    xf : ndarray or None
+        Fixed final state, if any.
+    Q, R : ndarray
+        Running weights; ``S`` the terminal weight (``None`` without terminal cost).
+    terminal : str
+        ``"none"``, ``"matrix"`` or ``"riccati"`` (S from the differential Riccati equation).
+    u_min, u_max, x_min, x_max : ndarray
+        Bounds, ``±inf`` where absent.
+    mesh : dict
+        Overrides of the solver preset's mesh (``N``, ``degree``, ``scheme``).
+    dynamics : casadi.Function
+        ``(t, x, u, xd) -> x'``, the OCP dynamics (``xd`` is the reference state; it has
+        zero length for a regulation problem).
+    data : dict
+        The fully resolved problem, defaults included (what ``ocp-chained show`` prints).
+    """
+
+    def __init__(self, data, name="problem", source=None):
+        self.name = str(name)
+        self.source = None if source is None else str(source)
+        _check_keys(data, "")
+        for table in ("model", "horizon", "boundary", "cost", "reference", "physical", "bounds", "mesh"):
+            if table in data:
+                _check_keys(data[table], table)
+        self.model = _build_model(data["model"], "model")
+        self.physical = None
+        if "physical" in data:
+            self.physical = _build_model(data["physical"], "physical")
+            tr = self.physical.transform
+            if tr is None or tr.target != self.model.kind or \
+                    tr.state.size1_out(0) != self.model.nx:
+                raise ProblemError("physical.kind", f"model {self.physical.kind!r} has no transform "
+                                   f"into the {self.model.kind!r} model of dimension {self.model.nx}")
+        nx, nu = self.model.nx, self.model.nu
+
+        h = data["horizon"]
+        self.t0 = _number(h.get("t0", 0.0), "horizon.t0")
+        self.tf = _number(h["tf"], "horizon.tf")
+        if not self.tf > self.t0:
+            raise ProblemError("horizon.tf", f"must be greater than horizon.t0 = {self.t0:g}, got {self.tf:g}")
+
+        self.reference = None
+        self.error = None
+        ref = data.get("reference")
+        if ref is not None:
+            err = data["model"].get("error", self.model.error_kinds[0])
+            if err not in self.model.error_kinds:
+                raise ProblemError("model.error", f"expected one of {list(self.model.error_kinds)}, got {err!r}")
+            self.error = err
+            u_exprs = ref["u"]
+            if not isinstance(u_exprs, list) or len(u_exprs) != nu:
+                raise ProblemError("reference.u", f"expected a list of {nu} expression strings of t "
+                                   f"(one per input), got {u_exprs!r}")
+            u_exprs = [str(e) if isinstance(e, (int, float)) and not isinstance(e, bool) else e
+                       for e in u_exprs]
+            if not all(isinstance(e, str) for e in u_exprs):
+                raise ProblemError("reference.u", "expected expression strings of t")
+            xd0 = _vector(ref.get("x0", [0.0] * nx), nx, "reference.x0")
+            self.reference = Reference(self.model, u_exprs, xd0, self.t0, chunk=self.tf - self.t0)
+        elif "error" in data["model"]:
+            raise ProblemError("model.error", "only a tracking problem (with a [reference] table) takes this key")
+
+        b = data["boundary"]
+        if ("x0" in b) == ("plant_x0" in b):
+            raise ProblemError("boundary.x0", "give exactly one of boundary.x0 and boundary.plant_x0")
+        if "plant_x0" in b:
+            if self.reference is None:
+                raise ProblemError("boundary.plant_x0", "only a tracking problem takes this key")
+            xp0 = _vector(b["plant_x0"], nx, "boundary.plant_x0")
+            emap = self.model.error_map(self.error)
+            self.x0 = np.array(emap(xp0, self.reference.x0)).ravel()
+        else:
+            self.x0 = _vector(b["x0"], nx, "boundary.x0")
+        self.xf = _vector(b["xf"], nx, "boundary.xf") if "xf" in b else None
+
+        c = data["cost"]
+        self.Q = _weight(c.get("Q", [0.0] * nx), nx, "cost.Q", definite=False)
+        self.R = _weight(c["R"], nu, "cost.R", definite=True)
+        term = c.get("terminal", "none")
+        if isinstance(term, str):
+            if term not in ("none", "riccati"):
+                raise ProblemError("cost.terminal", f"expected \"none\", \"riccati\", a diagonal list "
+                                   f"or a {nx}x{nx} matrix, got {term!r}")
+            self.terminal, self.S = term, None
+            if term == "riccati" and self.reference is None:
+                raise ProblemError("cost.terminal", "\"riccati\" needs a tracking problem")
+        else:
+            self.terminal, self.S = "matrix", _weight(term, nx, "cost.terminal", definite=False)
+        if self.xf is not None and self.terminal != "none":
+            raise ProblemError("cost.terminal", "a fixed final state (boundary.xf) takes no terminal cost")
+
+        bd = data.get("bounds", {})
+        self.u_min = _vector(bd.get("u_min", [-math.inf] * nu), nu, "bounds.u_min", allow_inf=True)
+        self.u_max = _vector(bd.get("u_max", [math.inf] * nu), nu, "bounds.u_max", allow_inf=True)
+        self.x_min = _vector(bd.get("x_min", [-math.inf] * nx), nx, "bounds.x_min", allow_inf=True)
+        self.x_max = _vector(bd.get("x_max", [math.inf] * nx), nx, "bounds.x_max", allow_inf=True)
+        for lo, hi, key in ((self.u_min, self.u_max, "u"), (self.x_min, self.x_max, "x")):
+            if np.any(lo > hi):
+                raise ProblemError(f"bounds.{key}_max", f"must be >= bounds.{key}_min entrywise")
+        for vec, key in ((self.x0, "x0"), (self.xf, "xf")):
+            if vec is not None and (np.any(vec < self.x_min) or np.any(vec > self.x_max)):
+                raise ProblemError(f"boundary.{key}", "lies outside bounds.x_min/x_max")
+
+        self.mesh = dict(data.get("mesh", {}))
+        if "N" in self.mesh and (not isinstance(self.mesh["N"], int) or isinstance(self.mesh["N"], bool)
+                                 or self.mesh["N"] < 1):
+            raise ProblemError("mesh.N", f"expected a positive integer, got {self.mesh['N']!r}")
+        if "degree" in self.mesh and (not isinstance(self.mesh["degree"], int)
+                                      or isinstance(self.mesh["degree"], bool)
+                                      or not 1 <= self.mesh["degree"] <= 9):
+            raise ProblemError("mesh.degree", f"expected an integer from 1 to 9, got {self.mesh['degree']!r}")
+        if "scheme" in self.mesh and self.mesh["scheme"] not in SCHEMES:
+            raise ProblemError("mesh.scheme", f"expected one of {list(SCHEMES)}, got {self.mesh['scheme']!r}")
+
+        self.dynamics = self._build_dynamics()
+        self.data = self._resolved(data)
+
+    # -- symbolic pieces -------------------------------------------------------------------
+    @property
+    def nx(self):
+        return self.model.nx
+
+    @property
+    def nu(self):
+        return self.model.nu
+
+    @property
+    def nxd(self):
+        """Length of the reference-state argument of :attr:`dynamics`."""
+        return 0 if self.reference is None else self.nx
+
+    @property
+    def state_names(self):
+        suffix = "e" if self.reference is not None and self.error == "group" else ""
+        names = self.model.states
+        if self.reference is not None and self.error == "conventional":
+            return tuple(f"{n}~" for n in names) if self.model.kind != "second_order_chained" else names
+        return tuple(n + suffix for n in names)
+
+    @property
+    def input_names(self):
+        return tuple(f"v{i + 1}" for i in range(self.nu)) if self.reference is not None else self.model.inputs
+
+    @property
+    def is_tracking(self):
+        return self.reference is not None
+
+    @property
+    def uses_reference_state(self):
+        """Whether the dynamics depend on the reference state ``xd`` (not just on ``ud(t)``)."""
+        return self.nxd > 0 and ca.depends_on(self._fsym, self._xdsym)
+
+    def _build_dynamics(self):
+        t = ca.SX.sym("t")
+        x = ca.SX.sym("x", self.nx)
+        u = ca.SX.sym("u", self.nu)
+        xd = ca.SX.sym("xd", self.nxd)
+        if self.reference is None:
+            rhs = self.model.f(t, x, u)
+        else:
+            rhs = self.model.error_system(self.error)(t, x, u, xd, self.reference.ud_sx(t))
+        self._fsym, self._xdsym = rhs, xd
+        return ca.Function("f", [t, x, u, xd], [rhs], ["t", "x", "u", "xd"], ["xdot"])
+
+    def running_cost(self, x, u):
+        """``1/2 (x'Qx + u'Ru)`` for casadi or numpy column vectors."""
+        return 0.5 * (ca.bilin(ca.DM(self.Q), x, x) + ca.bilin(ca.DM(self.R), u, u))
+
+    def terminal_weight(self):
+        """The terminal weight ``S`` as an array, or ``None`` without terminal cost.
+
+        For ``cost.terminal = "riccati"`` it is ``P(tf)`` of the differential Riccati
+        equation of the nominal linear error system (:func:`ocp_chained.riccati.solve_riccati`),
+        so that ``1/2 x(tf)' S x(tf)`` approximates the cost beyond the horizon.
+        """
+        if self.terminal == "riccati":
+            from .riccati import solve_riccati
+            return np.asarray(solve_riccati(self).P(self.tf))
+        return self.S
+
+    def reference_state(self, t):
+        """Reference state at times ``t`` as an array ``(len(t), nxd)`` (zero width without one)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.reference is None:
+            return np.zeros((t.size, 0))
+        return self.reference.xd(t)
+
+    # -- presentation ----------------------------------------------------------------------
+    def _resolved(self, data):
+        out = copy.deepcopy(data)
+        out["name"] = self.name
+        m = out["model"]
+        m["params"] = {k: v for k, v in self.model.params.items()}
+        if self.error is not None:
+            m["error"] = self.error
+        m["states"] = list(self.model.states)
+        m["inputs"] = list(self.model.inputs)
+        out["horizon"] = {"t0": self.t0, "tf": self.tf}
+        out["boundary"] = {"x0": self.x0.tolist()} | (
+            {"xf": self.xf.tolist()} if self.xf is not None else {})
+        out["cost"] = {"Q": self.Q.tolist(), "R": self.R.tolist(),
+                       "terminal": self.S.tolist() if self.S is not None else self.terminal}
+        if self.reference is not None:
+            out["reference"] = {"u": list(self.reference.u_exprs), "x0": self.reference.x0.tolist()}
+        out["bounds"] = {k: [v if np.isfinite(v) else str(v) for v in getattr(self, k).tolist()]
+                         for k in ("u_min", "u_max", "x_min", "x_max")}
+        out["mesh"] = self.mesh
+        return out
+
+    def to_json(self):
+        """The resolved problem as indented JSON text."""
+        return json.dumps(self.data, indent=2, sort_keys=False)
+
+    def __repr__(self):
+        kind = "tracking" if self.is_tracking else "regulation"
+        return (f"<Problem {self.name!r}: {self.model.kind} ({kind}), nx={self.nx}, nu={self.nu}, "
+                f"t in [{self.t0:g}, {self.tf:g}]>")
