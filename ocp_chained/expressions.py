@@ -2,12 +2,11 @@
 
 Problem files written by users carry expressions as strings (dynamics, costs, bounds).
 This module turns them into CasADi SX with a hand-written tokenizer and a
-precedence-climbing parser; nothing is ever passed to ``eval``, ``exec`` or the
+recursive-descent parser; nothing is ever passed to ``eval``, ``exec`` or the
 ``ast`` module, so the accepted language is exactly the grammar below::
 
-    expression := sum
-    sum        := product (("+" | "-") product)*
-    product    := unary (("*" | "/") unary)*
+    expression := term (("+" | "-") term)*
+    term       := unary (("*" | "/") unary)*
     unary      := ("+" | "-") unary | primary (("^" | "**") unary)?
     primary    := NUMBER | NAME | FUNCTION "(" arguments ")" | "(" expression ")"
     arguments  := expression ("," expression)*
@@ -53,14 +52,14 @@ MAX_LENGTH = 10000
 """Longest accepted expression, in characters."""
 
 MAX_DEPTH = 100
-"""Deepest accepted nesting of parentheses, signs and powers."""
+"""Deepest accepted nesting of parentheses, calls, signs and powers."""
 
 _SUM = {"+": operator.add, "-": operator.sub}
 _PRODUCT = {"*": operator.mul, "/": operator.truediv}
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*", re.ASCII)
 _TOKEN = re.compile(
     r"(?P<number>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"
-    r"|(?P<name>[A-Za-z_][A-Za-z0-9_]*)"
+    rf"|(?P<name>{_NAME.pattern})"
     r"|(?P<op>\*\*|[-+*/^(),])"
     r"|(?P<bad>\S)",
     re.ASCII,

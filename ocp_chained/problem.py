@@ -222,13 +222,11 @@ def _build_model(table, field):
         if kind == "custom":
             return get_model(kind, params=params, **extra)
         return get_model(kind, **params)
-    except ProblemError:
-        raise
-    except ValueError as exc:  # factories name their field in the message
-        msg = str(exc)
-        if not msg.startswith(field):
-            msg = f"{field}: {msg}"
-        raise ProblemError(msg.split(":", 1)[0], msg.split(":", 1)[1].strip()) from None
+    except ValueError as exc:  # factories name their field; make it this table's
+        field_, _, message = str(exc).partition(": ")
+        if not field_.startswith(field):
+            field_ = field + field_[len("model"):] if field_.startswith("model") else field
+        raise ProblemError(field_, message) from None
 
 
 # ---------------------------------------------------------------------------------------
@@ -280,6 +278,15 @@ class Problem:
     def __init__(self, data, name="problem", source=None):
         self.name = str(name)
         self.source = None if source is None else str(source)
+        try:
+            self._validate(data)
+        except ProblemError:
+            raise
+        except ValueError as exc:  # expression and model errors name their field first
+            field, _, message = str(exc).partition(": ")
+            raise ProblemError(field, message) from None
+
+    def _validate(self, data):
         _check_keys(data, "")
         for table in ("model", "horizon", "boundary", "cost", "reference", "physical", "bounds", "mesh"):
             if table in data:

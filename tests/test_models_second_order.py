@@ -292,3 +292,32 @@ def test_check_configuration():
             check_configuration(bad)
     with pytest.raises(ValueError, match=r"singular at θ = ±π/2"):
         check_configuration(np.array([0.0, 0.2, math.pi / 2]))
+
+
+def test_ppr_simulation_matches_second_order_chained(record_property):
+    """(27) under tau = input_inv(xp, u(t)), mapped by (29), coincides with (1) under u(t)."""
+    from scipy.integrate import solve_ivp
+    model = get_model("ppr", m1=2.0, m2=1.5, m3=0.8, I3=0.05, l=0.3)
+    tr = model.transform
+    soc = get_model("second_order_chained")
+
+    def u_of(t):
+        return np.array([-math.sin(t) + 0.2, 0.5 * math.cos(1.3 * t)])
+
+    def rhs_ppr(t, xp):
+        check_configuration(xp[2])
+        return dm(model.f(t, xp, tr.input_inv(xp, u_of(t))))
+
+    def rhs_soc(t, x):
+        return dm(soc.f(t, x, u_of(t)))
+
+    xc0 = np.array([0.1, 0.0, 0.3, -0.2, -0.1, 0.2])
+    ts = np.linspace(0, 6, 61)
+    opts = dict(method="DOP853", rtol=1e-11, atol=1e-13, t_eval=ts)
+    sp = solve_ivp(rhs_ppr, (0, 6), dm(tr.state_inv(xc0)), **opts)
+    sc = solve_ivp(rhs_soc, (0, 6), xc0, **opts)
+    assert sp.success and sc.success
+    mapped = np.column_stack([dm(tr.state(x)) for x in sp.y.T])
+    err = float(np.max(np.abs(mapped - sc.y)))
+    record(record_property, "ppr_simulation_max_error", err)
+    assert err <= 1e-8

@@ -242,7 +242,8 @@ def ppr_reference(t, r1=1.0, r2=1.0, a=1.0, x1d0=0.0, x3d0=0.0, lbar=None):
     sa, ca_ = np.sin(a * tt), np.cos(a * tt)
     xd = np.stack([x1d0 + r1 * sa, r1 * a * ca_,
                    r2 * ca_, -r2 * a * sa,
-                   x3d0 + r1 * r2 / 8.0 * np.sin(2 * a * tt), r1 * r2 * a / 4.0 * np.cos(2 * a * tt)],
+                   x3d0 + r1 * r2 / 8.0 * np.sin(2 * a * tt),
+                   r1 * r2 * a / 4.0 * np.cos(2 * a * tt)],
                   axis=-1)
     ud = np.stack([-r1 * a * a * sa, -r2 * a * a * ca_], axis=-1)
     return xd, ud

@@ -1,0 +1,88 @@
+"""The ocp-chained CLI: list, show, --version, --help, and one-line errors with exit 2."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ocp_chained import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args, cwd=None):
+    """Run the CLI in a subprocess (the way users do), returning (code, stdout, stderr)."""
+    proc = subprocess.run([sys.executable, "-m", "ocp_chained.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=120)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def test_list_shows_the_four_problems_and_presets():
+    code, out, _ = run("list")
+    assert code == 0
+    rows = [line.split()[:2] for line in out.splitlines()]
+    problems = sorted(name for kind, name in rows if kind == "problem")
+    assert problems == ["car_tracking", "chained_steering", "double_integrator_lqr", "ppr_tracking"]
+    assert {"default", "accurate", "fast"} <= {name for kind, name in rows if kind == "preset"}
+
+
+def test_show_car_tracking():
+    code, out, err = run("show", "car_tracking", "--set", "horizon.tf=10")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["horizon"]["tf"] == 10 and data["cost"]["R"] == [[20.0, 0.0], [0.0, 20.0]]
+
+
+def test_version_and_help_on_every_verb(capsys):
+    code, out, _ = run("--version")
+    assert code == 0 and out.startswith("ocp-chained ")
+    parser = cli.build_parser()
+    verbs = parser._subparsers._group_actions[0].choices
+    for verb in verbs:
+        code, out, _ = run(verb, "--help")
+        assert code == 0 and "usage:" in out, verb
+
+
+@pytest.mark.parametrize("args, field", [
+    (["show", "no_such_problem"], "PROBLEM"),
+    (["show", "car_tracking", "--set", "cost.R=[-1,20]"], "cost.R"),
+    (["show", "car_tracking", "--set", "model.kind=\"bicycle\""], "model.kind"),
+    (["show", "car_tracking", "--set", "nonsense"], "--set"),
+    (["show", "car_tracking", "--set", "horizon.tf.x=1"], "horizon.tf"),
+    (["frobnicate"], "invalid choice"),
+    (["show", "missing.toml"], "PROBLEM"),
+])
+def test_user_errors_exit_2_with_one_line(args, field):
+    code, out, err = run(*args)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err and field in lines[0], err
+
+
+def test_hostile_dynamics_string_creates_nothing(tmp_path):
+    target = tmp_path / "X"
+    text = (ROOT / "problems" / "double_integrator_lqr.toml").read_text()
+    text = text.replace('dynamics = ["w", "a"]',
+                        f'dynamics = ["__import__(\'os\').system(\'touch {target}\')", "a"]')
+    path = tmp_path / "hostile.toml"
+    path.write_text(text)
+    code, _, err = run("show", str(path), cwd=tmp_path)
+    assert code == 2 and "model.dynamics[0]" in err and len(err.strip().splitlines()) == 1
+    assert not target.exists() and not (tmp_path / "X").exists()
+
+
+def test_invalid_toml_is_a_user_error(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[model\nkind = 1")
+    code, _, err = run("show", str(path))
+    assert code == 2 and "not valid TOML" in err
+
+
+def test_console_script_is_installed():
+    exe = Path(sys.executable).with_name("ocp-chained")
+    if not exe.exists():
+        pytest.skip("console script not on this interpreter's bin path")
+    proc = subprocess.run([str(exe), "list"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and "car_tracking" in proc.stdout
