@@ -1,9 +1,7 @@
-"""Feedback laws: one interface, one module per family, a registry by name."""
-from __future__ import annotations
+"""Feedback laws: one interface (:class:`FeedbackLaw`), one module per family, a registry."""
+from .base import FeedbackLaw, Observer, law_names, make_law, register_law
 
-_LAWS = {}
+__all__ = ["FeedbackLaw", "Observer", "law_names", "make_law", "register_law"]
+from . import backstepping  # noqa: F401
 
-
-def law_names():
-    """Registered law names with a one-line description each."""
-    return {name: doc for name, (factory, doc) in sorted(_LAWS.items())}
+from . import near_optimal  # noqa: E402,F401  (registers the seed-001 laws)
