@@ -51,8 +51,13 @@ def _exponent(name, value):
     return int(value)
 
 
+def is_second_order_tracking(problem):
+    """Whether ``problem`` tracks a reference of the second-order chained form (error x - x_d)."""
+    return problem.is_tracking and problem.model.kind == _MODEL and problem.error == "conventional"
+
+
 def _check_problem(problem):
-    if not problem.is_tracking or problem.model.kind != _MODEL or problem.error != "conventional":
+    if not is_second_order_tracking(problem):
         kind = "tracking" if problem.is_tracking else "regulation"
         raise ValueError(
             f"law backstepping: problem {problem.name!r} is a {kind} problem of the "
@@ -130,7 +135,8 @@ def virtual_controls(problem, k1=4.0, k2=2 * math.sqrt(2), c1=2.0, c2=2.0, d1=0,
 
 
 @register_law("backstepping",
-              "cascaded backstepping tracker, second-order chained form (seed 000 eqs. 15, 22, 24)")
+              "cascaded backstepping tracker, second-order chained form (seed 000 eqs. 15, 22, 24)",
+              is_second_order_tracking)
 def backstepping(problem, k1=4.0, k2=2 * math.sqrt(2), c1=2.0, c2=2.0, c3=4.0, c4=4.0, d1=0, d2=0):
     """Cascaded backstepping tracking law (24), (22) of seed 000.
 

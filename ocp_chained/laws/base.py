@@ -77,17 +77,33 @@ class FeedbackLaw:
 _LAWS = {}
 
 
-def register_law(name, summary):
-    """Decorator: register ``factory(problem, **params) -> FeedbackLaw`` under ``name``."""
+def register_law(name, summary, applies=None):
+    """Decorator: register ``factory(problem, **params) -> FeedbackLaw`` under ``name``.
+
+    ``applies(problem) -> bool`` tells whether the law is meant for a problem (used to
+    choose the default laws of a comparison); by default a law applies everywhere.
+    """
     def deco(factory):
-        _LAWS[name] = (factory, summary)
+        _LAWS[name] = (factory, summary, applies or (lambda problem: True))
         return factory
     return deco
 
 
 def law_names():
     """Registered law names with a one-line summary each, sorted by name."""
-    return {name: summary for name, (_, summary) in sorted(_LAWS.items())}
+    return {name: entry[1] for name, entry in sorted(_LAWS.items())}
+
+
+def applicable_laws(problem):
+    """Names of the registered laws meant for ``problem``, sorted."""
+    return [name for name, entry in sorted(_LAWS.items()) if entry[2](problem)]
+
+
+def law_factory(name):
+    """The factory registered under ``name`` (ValueError naming the known laws otherwise)."""
+    if name not in _LAWS:
+        raise ValueError(f"--laws: unknown law {name!r}; expected one of {sorted(_LAWS)}")
+    return _LAWS[name][0]
 
 
 def make_law(name, problem, **params):
@@ -99,9 +115,7 @@ def make_law(name, problem, **params):
         For an unknown law (listing the known ones), a law that does not apply to the
         problem, or an unknown parameter.
     """
-    if name not in _LAWS:
-        raise ValueError(f"--laws: unknown law {name!r}; expected one of {sorted(_LAWS)}")
-    factory = _LAWS[name][0]
+    factory = law_factory(name)
     allowed = [p for p in inspect.signature(factory).parameters if p != "problem"]
     for key in params:
         if key not in allowed:

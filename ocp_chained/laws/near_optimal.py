@@ -29,9 +29,14 @@ from .base import FeedbackLaw, register_law
 GRID_STEP = 0.01  # spacing of the P2 samples behind the B-spline (error ~ h^4)
 
 
+def is_chained_group_tracking(problem):
+    """Whether ``problem`` is a tracking problem of the (n,2) chained form with the group error."""
+    return (problem.is_tracking and problem.model.kind == "chained" and problem.error == "group"
+            and problem.nu == 2)
+
+
 def _check_problem(problem, law):
-    if not (problem.is_tracking and problem.model.kind == "chained" and problem.error == "group"
-            and problem.nu == 2):
+    if not is_chained_group_tracking(problem):
         raise ValueError(f"law {law}: needs a tracking problem of the (n,2) chained form with the "
                          f"group error (seed 001); {problem.name!r} is not one")
 
@@ -116,7 +121,8 @@ def _output_feedback(problem, name, title, near, delta, zhat0, riccati):
                        params={"p1": p1, "delta": float(delta)})
 
 
-@register_law("sfso", "state-feedback sub-optimal tracking, chained form (seed 001 eq. 39)")
+@register_law("sfso", "state-feedback sub-optimal tracking, chained form (seed 001 eq. 39)",
+              is_chained_group_tracking)
 def sfso(problem, riccati=None):
     """State-feedback sub-optimal law (39): the linear optimal control of the nominal system.
 
@@ -130,7 +136,8 @@ def sfso(problem, riccati=None):
     return _state_feedback(problem, "sfso", "state feedback, sub-optimal (39)", False, riccati)
 
 
-@register_law("sfno", "state-feedback near-optimal tracking, chained form (seed 001 eqs. 49, 52)")
+@register_law("sfno", "state-feedback near-optimal tracking, chained form (seed 001 eqs. 49, 52)",
+              is_chained_group_tracking)
 def sfno(problem, riccati=None):
     """State-feedback near-optimal law (49)+(52): (39) plus the residue-minimising term.
 
@@ -142,7 +149,8 @@ def sfno(problem, riccati=None):
     return _state_feedback(problem, "sfno", "state feedback, near-optimal (49)+(52)", True, riccati)
 
 
-@register_law("ofso", "output-feedback sub-optimal tracking with LTV observer (seed 001 eqs. 58-60, 70)")
+@register_law("ofso", "output-feedback sub-optimal tracking with LTV observer (seed 001 eqs. 58-60, 70)",
+              is_chained_group_tracking)
 def ofso(problem, delta=2.0, zhat0=None, riccati=None):
     """Output-feedback sub-optimal law (70) with the observer (58)-(60).
 
@@ -159,7 +167,8 @@ def ofso(problem, delta=2.0, zhat0=None, riccati=None):
                             zhat0, riccati)
 
 
-@register_law("ofno", "output-feedback near-optimal tracking with LTV observer (seed 001 eqs. 69, 71, 72)")
+@register_law("ofno", "output-feedback near-optimal tracking with LTV observer (seed 001 eqs. 69, 71, 72)",
+              is_chained_group_tracking)
 def ofno(problem, delta=2.0, zhat0=None, riccati=None):
     """Output-feedback near-optimal law (69)+(71)+(72) with the observer (58)-(60).
 
