@@ -229,6 +229,17 @@ def _build_model(table, field):
         raise ProblemError(field_, message) from None
 
 
+def _dumps(value, level):
+    pad = "  " * (level + 1)
+    if isinstance(value, dict) and value:
+        items = [f"{pad}{json.dumps(k)}: {_dumps(v, level + 1)}" for k, v in value.items()]
+        return "{\n" + ",\n".join(items) + "\n" + "  " * level + "}"
+    if isinstance(value, list) and any(isinstance(v, (dict, list)) for v in value) and \
+            not all(isinstance(v, list) and not any(isinstance(w, (dict, list)) for w in v) for v in value):
+        return "[\n" + ",\n".join(pad + _dumps(v, level + 1) for v in value) + "\n" + "  " * level + "]"
+    return json.dumps(value)
+
+
 # ---------------------------------------------------------------------------------------
 # The Problem object
 # ---------------------------------------------------------------------------------------
@@ -400,11 +411,10 @@ class Problem:
 
     @property
     def state_names(self):
-        suffix = "e" if self.reference is not None and self.error == "group" else ""
-        names = self.model.states
-        if self.reference is not None and self.error == "conventional":
-            return tuple(f"{n}~" for n in names) if self.model.kind != "second_order_chained" else names
-        return tuple(n + suffix for n in names)
+        """State names: the model's, with the paper's suffix ``e`` for the group error."""
+        if self.reference is not None and self.error == "group":
+            return tuple(n + "e" for n in self.model.states)
+        return self.model.states
 
     @property
     def input_names(self):
@@ -477,8 +487,8 @@ class Problem:
         return out
 
     def to_json(self):
-        """The resolved problem as indented JSON text."""
-        return json.dumps(self.data, indent=2, sort_keys=False)
+        """The resolved problem as indented JSON text (lists of scalars on one line)."""
+        return _dumps(self.data, 0)
 
     def __repr__(self):
         kind = "tracking" if self.is_tracking else "regulation"

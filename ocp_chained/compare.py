@@ -1,0 +1,152 @@
+"""Comparison of feedback laws against the true optimum of the same problem.
+
+``compare(problem, laws)`` solves the optimal-control problem (direct collocation, with its
+PMP certificate), simulates each law in closed loop from the same initial state over the
+same horizon, and measures each law by the problem's own cost ``J``, the gap
+``J / J* - 1``, and the generic optimality residue with ``lambda = P(t) x`` (``P`` from the
+Riccati equation of the nominal linear error system).
+"""
+from __future__ import annotations
+
+import inspect
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .analysis import LawMetrics, law_metrics, residue
+from .laws import applicable_laws, law_factory, make_law
+from .simulate import Simulator, Trajectory
+
+__all__ = ["Comparison", "LawResult", "compare"]
+
+
+@dataclass
+class LawResult:
+    """One law's closed loop and its metrics.
+
+    Attributes
+    ----------
+    law : FeedbackLaw
+    trajectory : Trajectory
+    residue : ndarray (K, n)
+        ``E(t)`` on the trajectory's grid.
+    metrics : LawMetrics
+    """
+
+    law: object
+    trajectory: Trajectory
+    residue: np.ndarray
+    metrics: LawMetrics
+
+
+@dataclass
+class Comparison:
+    """The optimum and every law's result on one problem.
+
+    Attributes
+    ----------
+    problem : Problem
+    optimal : OptimalSolution
+    laws : dict
+        Law name -> :class:`LawResult`, in the order asked for.
+    riccati : object
+        The Riccati solution behind the residues.
+    times : dict
+        Wall-clock seconds of each stage.
+    """
+
+    problem: object
+    optimal: object
+    laws: dict
+    riccati: object
+    times: dict = field(default_factory=dict)
+
+    def summary(self):
+        """The ``comparison.json`` content (ARCHITECTURE.md contract, extended)."""
+        opt = self.optimal
+        out = {
+            "problem": self.problem.name,
+            "optimal": {"cost": float(opt.cost), "status": opt.status,
+                        "iterations": int(opt.iterations), "mesh": dict(opt.mesh),
+                        "pmp": dict(opt.pmp)},
+            "laws": {},
+        }
+        for name, res in self.laws.items():
+            entry = res.metrics.as_dict()
+            entry["title"] = res.law.title
+            entry["status"] = res.trajectory.status
+            out["laws"][name] = entry
+        return out
+
+    def arrays(self):
+        """The ``comparison.npz`` content: the optimum's and each law's trajectories."""
+        opt = self.optimal
+        out = {"optimal_t": opt.t, "optimal_x": opt.x, "optimal_u": opt.u, "optimal_lam": opt.lam}
+        if opt.u.shape[0] != opt.t.shape[0] and hasattr(opt, "t_u"):
+            out["optimal_t_u"] = opt.t_u
+        for name, res in self.laws.items():
+            tr = res.trajectory
+            out.update({f"{name}_t": tr.t, f"{name}_x": tr.x, f"{name}_u": tr.u,
+                        f"{name}_xhat": tr.xhat, f"{name}_xd": tr.xd,
+                        f"{name}_residue": res.residue,
+                        f"{name}_running_cost": tr.running_cost})
+        return out
+
+
+def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, progress=None,
+            **solve_options):
+    """Compare feedback laws with the optimum on ``problem``.
+
+    Parameters
+    ----------
+    problem : Problem
+    laws : list of str, optional
+        Law names (``ocp-chained list``); default: every registered law that applies.
+    n_points : int
+        Points of the closed-loop output grid on ``[t0, tf]``.
+    solver : str
+        Solver preset of the optimum.
+    riccati : object, optional
+        A Riccati solution (``P(t)``, ``Pdot(t)``) to reuse; solved when omitted.
+    progress : callable, optional
+        Called with a one-line message at each stage.
+    **solve_options
+        Passed to :func:`ocp_chained.solve_optimal`.
+
+    Returns
+    -------
+    Comparison
+    """
+    from .optimal import solve_optimal
+    from .riccati import solve_riccati
+
+    say = progress or (lambda msg: None)
+    names = list(applicable_laws(problem) if laws is None else laws)
+    if not names:
+        raise ValueError(f"--laws: no registered law applies to problem {problem.name!r}")
+    times = {}
+    t0 = time.perf_counter()
+    if riccati is None:
+        say("Riccati equation of the nominal linear error system")
+        riccati = solve_riccati(problem)
+    times["riccati_s"] = time.perf_counter() - t0
+    built = [make_law(name, problem, **_shared(name, riccati)) for name in names]
+    say("optimum: direct collocation + Ipopt")
+    t0 = time.perf_counter()
+    optimal = solve_optimal(problem, solver=solver, **solve_options)
+    times["optimal_s"] = time.perf_counter() - t0
+    results = {}
+    for law in built:
+        say(f"law {law.name}: closed-loop simulation and residue")
+        t0 = time.perf_counter()
+        traj = Simulator(problem, law).run(n_points=n_points)
+        E = residue(problem, law, traj, riccati)
+        results[law.name] = LawResult(law, traj, E, law_metrics(traj, E, optimal.cost))
+        times[f"{law.name}_s"] = time.perf_counter() - t0
+    return Comparison(problem, optimal, results, riccati, times)
+
+
+def _shared(name, riccati):
+    """Hand the one Riccati solution to the laws that take it."""
+    return {"riccati": riccati} if "riccati" in inspect.signature(law_factory(name)).parameters else {}

@@ -1,0 +1,299 @@
+"""Figures of the optimality-comparison report (matplotlib, Agg, deterministic PNG).
+
+Each figure is a :class:`Figure` with a key, a title, a caption saying what to look for,
+the seed figure it reproduces (if any) and the PNG bytes. PNGs carry no software or date
+metadata, so the same comparison gives byte-identical files.
+"""
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .physical import physical_path  # noqa: E402
+
+DPI = 110
+OPT_STYLE = {"color": "black", "lw": 2.2, "alpha": 0.55, "label": "optimum"}
+
+
+@dataclass(frozen=True)
+class Figure:
+    """One report figure: ``key`` (file stem), ``title``, ``caption``, ``seed`` and ``png``."""
+
+    key: str
+    title: str
+    caption: str
+    seed: str
+    png: bytes
+
+
+def _png(fig):
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _colors(names):
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    return {name: cycle[i % len(cycle)] for i, name in enumerate(names)}
+
+
+def _law_lines(ax, comp, get, colors, optimum=None):
+    if optimum is not None:
+        ax.plot(*optimum, **OPT_STYLE)
+    for name, res in comp.laws.items():
+        t, y = get(res)
+        ax.plot(t, y, color=colors[name], lw=1.2, label=name)
+
+
+def errors_figure(comp, colors):
+    p, opt = comp.problem, comp.optimal
+    n = p.nx
+    cols = 2 if n > 3 else 1
+    rows = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(9, 1.9 * rows + 0.6), sharex=True, squeeze=False)
+    for i, ax in enumerate(axes.flat):
+        if i >= n:
+            ax.set_visible(False)
+            continue
+        _law_lines(ax, comp, lambda r, i=i: (r.trajectory.t, r.trajectory.x[:, i]), colors,
+                   (opt.t, opt.x[:, i]))
+        ax.set_ylabel(p.state_names[i])
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=8, ncol=3)
+    for ax in axes[-1]:
+        ax.set_xlabel("t")
+    fig.suptitle("Tracking errors" if p.is_tracking else "States")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def controls_figure(comp, colors):
+    p, opt = comp.problem, comp.optimal
+    fig, axes = plt.subplots(p.nu, 1, figsize=(9, 2.2 * p.nu + 0.6), sharex=True, squeeze=False)
+    for j, ax in enumerate(axes[:, 0]):
+        _law_lines(ax, comp, lambda r, j=j: (r.trajectory.t, r.trajectory.u[:, j]), colors,
+                   (opt.t, opt.u[:, j]))
+        ax.set_ylabel(p.input_names[j])
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8, ncol=3)
+    axes[-1, 0].set_xlabel("t")
+    fig.suptitle("Feedback controls" + (" v = u - u_d" if p.is_tracking else ""))
+    fig.tight_layout()
+    return _png(fig)
+
+
+def residue_figure(comp, colors):
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    for name, res in comp.laws.items():
+        e2 = np.sum(res.residue ** 2, axis=1)
+        ax.semilogy(res.trajectory.t, np.maximum(e2, 1e-30), color=colors[name], lw=1.2, label=name)
+    ax.set_xlabel("t")
+    ax.set_ylabel("||E(t)||²")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title("Optimality residue with λ = P(t) x")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def cost_figure(comp, colors):
+    opt = comp.optimal
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    _law_lines(ax, comp, lambda r: (r.trajectory.t, r.trajectory.running_cost), colors,
+               (opt.t, opt.running_cost))
+    ax.set_xlabel("t")
+    ax.set_ylabel("½∫₀ᵗ (x'Qx + u'Ru)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Accumulated running cost")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def riccati_figure(comp):
+    p, ric = comp.problem, comp.riccati
+    t = np.linspace(p.t0, p.tf, 600)
+    eig = np.linalg.eigvalsh(np.asarray(ric.P(t)).reshape(t.size, p.nx, p.nx))
+    fig, ax = plt.subplots(figsize=(9, 3.4))
+    for k in range(eig.shape[1]):
+        ax.semilogy(t, eig[:, k], lw=1.2, label=f"λ{k + 1}")
+    ax.set_xlabel("t")
+    ax.set_ylabel("eigenvalues of P(t)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, ncol=p.nx)
+    ax.set_title("Riccati solution of the nominal linear error system")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def ucc_figure(ucc):
+    fig, ax = plt.subplots(figsize=(9, 3.4))
+    ax.semilogy(ucc.t, ucc.lambda_min, lw=1.4, label="λ_min W_c(t, t+δ)")
+    ax.semilogy(ucc.t, ucc.lambda_max, lw=1.0, ls="--", label="λ_max W_c(t, t+δ)")
+    ax.set_xlabel("t")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(f"Controllability Gramian over windows δ = {ucc.window:g} ({ucc.verdict})")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def car_path_figure(comp, colors):
+    p, opt = comp.problem, comp.optimal
+    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    ref = p.reference_state(np.linspace(p.t0, p.tf, 800))
+    ax.plot(ref[:, 0], ref[:, 1], color="black", lw=1.6, label="reference")
+    xo = physical_path(p, opt.t, opt.x, p.reference_state(opt.t))
+    ax.plot(xo[:, 0], xo[:, 1], **{**OPT_STYLE, "lw": 1.6})
+    for name, res in comp.laws.items():
+        tr = res.trajectory
+        xp = physical_path(p, tr.t, tr.x, tr.xd)
+        ax.plot(xp[:, 0], xp[:, 1], color=colors[name], lw=1.1, label=name)
+    ax.set_xlabel("x_c")
+    ax.set_ylabel("y_c")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Guide-point path in the plane")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def ppr_snapshots_figure(comp, name):
+    p = comp.problem
+    tr = comp.laws[name].trajectory
+    lbar = _ppr_lbar(p)
+    fig, ax = plt.subplots(figsize=(8, 5))
+    q = physical_path(p, tr.t, tr.x, tr.xd)
+    qd = physical_path(p, tr.t, np.zeros_like(tr.x), tr.xd)
+    ax.plot(qd[:, 0], qd[:, 1], color="black", lw=1.0, ls="--", label="reference joint path")
+    for k in np.flatnonzero(np.isclose((tr.t - tr.t[0]) / 0.25 % 1, 0, atol=1e-6) |
+                            np.isclose((tr.t - tr.t[0]) / 0.25 % 1, 1, atol=1e-6)):
+        if tr.t[k] > 8:
+            break
+        rx, ry, th = q[k, :3]
+        ax.plot([rx, rx + lbar * np.cos(th)], [ry, ry + lbar * np.sin(th)], color="tab:blue", lw=1)
+        ax.plot(rx, ry, "o", mfc="none", color="tab:blue", ms=4)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{name}: third joint (circle) and link 3, every 0.25 s on [0, 8] s")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def ppr_coordinates_figure(comp, name, mechanical):
+    p = comp.problem
+    tr = comp.laws[name].trajectory
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5.4), sharex=True)
+    styles = ("-", "--", "-.")
+    if mechanical:
+        q = physical_path(p, tr.t, tr.x, tr.xd)
+        tau = physical_path(p, tr.t, tr.x, tr.xd, u=tr.u)
+        for k, lab in enumerate(("r_x", "r_y", "θ")):
+            a1.plot(tr.t, q[:, k], ls=styles[k], label=lab)
+        for k, lab in enumerate(("τ_x", "τ_y")):
+            a2.plot(tr.t, tau[:, k], ls=styles[k], label=lab)
+        a1.set_title(f"{name}: mechanical coordinates (27) and torques")
+    else:
+        x = tr.x + tr.xd
+        ud = p.reference.ud_values(tr.t)
+        for k, lab in enumerate(("x1", "x2", "x3")):
+            a1.plot(tr.t, x[:, 2 * k], ls=styles[k], label=lab)
+        for k, lab in enumerate(("u1", "u2")):
+            a2.plot(tr.t, ud[:, k] + tr.u[:, k], ls=styles[k], label=lab)
+        a1.set_title(f"{name}: second-order chained coordinates (32) and inputs")
+    for ax in (a1, a2):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, ncol=3)
+    a2.set_xlabel("t")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def observer_figure(comp, colors):
+    fig, ax = plt.subplots(figsize=(9, 3.4))
+    for name, res in comp.laws.items():
+        if res.law.observer is None:
+            continue
+        tr = res.trajectory
+        err = np.linalg.norm(tr.x[:, 1:] - tr.xhat, axis=1)
+        ax.semilogy(tr.t, np.maximum(err, 1e-30), color=colors[name], lw=1.2, label=name)
+    ax.set_xlabel("t")
+    ax.set_ylabel("||z - ẑ||")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title("Observer estimation error")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _ppr_lbar(problem):
+    from ..models.second_order import ppr_lbar
+    return ppr_lbar(**problem.physical.params)
+
+
+def build_figures(comp, ucc=None):
+    """All figures of a comparison, in report order."""
+    p = comp.problem
+    colors = _colors(list(comp.laws))
+    chained = p.model.kind == "chained" and p.is_tracking
+    seed_err = "seed 001 Fig. 1a/1c, 2a" if chained else ""
+    figs = [
+        Figure("errors", "Tracking errors against time",
+               "Each state of the error system under each law (thin) and along the true optimum "
+               "(thick grey). A law close to optimal follows the grey curve.", seed_err,
+               errors_figure(comp, colors)),
+        Figure("controls", "Controls against time",
+               "The feedback part of the input. Differences here are where a law spends more "
+               "control effort than the optimum.", "seed 001 Fig. 1b/1d" if chained else "",
+               controls_figure(comp, colors)),
+        Figure("residue", "Optimality residue ||E(t)||²",
+               "How far λ = P(t)x is from satisfying the costate equation under each law (zero "
+               "along the optimum of the linear problem). Log scale.",
+               "seed 001 Fig. 1e" if chained else "", residue_figure(comp, colors)),
+        Figure("cost", "Accumulated running cost",
+               "Where each law's cost is incurred; the vertical distance to the grey curve at the "
+               "end is the gap to the optimum.", "", cost_figure(comp, colors)),
+    ]
+    if p.physical is not None and p.physical.kind == "car_like":
+        figs.append(Figure("path", "Path in the plane",
+                           "The car's guide point (x_c, y_c) = (x1, x2) under each law, the optimum "
+                           "and the reference (black).", "seed 001 Fig. 1f",
+                           car_path_figure(comp, colors)))
+    if any(r.law.observer is not None for r in comp.laws.values()):
+        figs.append(Figure("observer", "Observer error",
+                           "Norm of the estimation error of the LTV observer (58)-(60).",
+                           "seed 001 Fig. 2d", observer_figure(comp, colors)))
+    if p.physical is not None and p.physical.kind == "ppr":
+        name = "backstepping" if "backstepping" in comp.laws else next(iter(comp.laws))
+        figs += [
+            Figure("ppr_motion", "Motion of the third joint and link",
+                   "Snapshots every 0.25 s of joint 3 (circle) and link 3 (to its centre of "
+                   "percussion) under the law, with the reference joint path.", "seed 000 Fig. 2",
+                   ppr_snapshots_figure(comp, name)),
+            Figure("ppr_mechanical", "Mechanical coordinates and torques",
+                   "r_x, r_y, θ and the actuator forces τ_x, τ_y from the feedback map (30).",
+                   "seed 000 Fig. 3", ppr_coordinates_figure(comp, name, True)),
+            Figure("ppr_chained", "Second-order chained coordinates and inputs",
+                   "x1, x2, x3 and u1, u2 of the chained form (32).", "seed 000 Fig. 4",
+                   ppr_coordinates_figure(comp, name, False)),
+        ]
+    figs.append(Figure("riccati", "Eigenvalues of the Riccati solution P(t)",
+                       "The weight of the costate parametrisation λ = P(t)x used by the residue "
+                       "(and by the seed-001 laws).", "", riccati_figure(comp)))
+    if ucc is not None:
+        figs.append(Figure("ucc", "Uniform complete controllability",
+                           "Smallest and largest eigenvalue of the controllability Gramian of the "
+                           "nominal linear system over sliding windows; a downward trend of λ_min "
+                           "means controllability is not uniform.", "", ucc_figure(ucc)))
+    return figs

@@ -1,0 +1,180 @@
+"""The self-contained HTML page of the optimality-comparison report.
+
+One file: inline CSS, figures as base64 PNG data URIs, no scripts, no external resources.
+Everything but the line marked ``data-timestamp`` is a function of the comparison only.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import math
+
+import numpy as np
+
+CSS = """
+body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;max-width:1040px;margin:2em auto;
+padding:0 1em;color:#1d1d1f;line-height:1.45}
+h1{font-size:1.7em;margin-bottom:.2em}h2{border-bottom:1px solid #ddd;padding-bottom:.2em;margin-top:1.6em}
+table{border-collapse:collapse;margin:.6em 0;font-size:.92em}
+th,td{border:1px solid #d0d0d0;padding:.3em .6em;text-align:right}
+th{background:#f3f4f6}td.l,th.l{text-align:left}
+.timestamp{color:#777;font-size:.85em}.bad{color:#b00020;font-weight:600}.ok{color:#046c00;font-weight:600}
+figure{margin:1.4em 0;border:1px solid #e4e4e4;padding:.6em;border-radius:6px}
+figure img{max-width:100%;height:auto;display:block;margin:auto}
+figcaption{font-size:.9em;color:#333;margin-top:.4em}.seed{color:#555;font-style:italic}
+code{background:#f5f5f5;padding:0 .2em;border-radius:3px}
+.summary{background:#f7f9fc;border-left:4px solid #3b6fd8;padding:.6em 1em}
+"""
+
+
+def _fmt(value, digits=6):
+    if value is None:
+        return "—"
+    if isinstance(value, str):
+        return html.escape(value)
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    value = float(value)
+    if not math.isfinite(value):
+        return html.escape(str(value))
+    if value != 0 and (abs(value) < 1e-3 or abs(value) >= 1e5):
+        return f"{value:.{digits - 2}e}"
+    return f"{value:.{digits}g}"
+
+
+def _table(header, rows, left=1):
+    head = "".join(f'<th class="{"l" if i < left else ""}">{html.escape(h)}</th>'
+                   for i, h in enumerate(header))
+    body = "".join("<tr>" + "".join(f'<td class="{"l" if i < left else ""}">{c}</td>'
+                                    for i, c in enumerate(r)) + "</tr>" for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _matrix(M):
+    M = np.asarray(M)
+    if np.allclose(M, np.diag(np.diag(M))):
+        return "diag(" + ", ".join(_fmt(v, 4) for v in np.diag(M)) + ")"
+    return "[" + "; ".join(", ".join(_fmt(v, 4) for v in row) for row in M) + "]"
+
+
+def _vector(v):
+    return "(" + ", ".join(_fmt(x, 5) for x in np.asarray(v).ravel()) + ")"
+
+
+def problem_section(comp):
+    p = comp.problem
+    rows = [("name", html.escape(p.name)), ("model", html.escape(p.model.kind)),
+            ("states x", ", ".join(map(html.escape, p.state_names))),
+            ("inputs u", ", ".join(map(html.escape, p.input_names))),
+            ("horizon", f"[{_fmt(p.t0)}, {_fmt(p.tf)}]"), ("x(t0)", _vector(p.x0)),
+            ("x(tf)", "free" if p.xf is None else _vector(p.xf)),
+            ("Q", _matrix(p.Q)), ("R", _matrix(p.R)),
+            ("terminal weight S", "none" if p.terminal_weight() is None else _matrix(p.terminal_weight()))]
+    if p.is_tracking:
+        rows[1:1] = [("tracking error", html.escape(p.error)),
+                     ("reference u_d(t)", "; ".join(f"<code>{html.escape(e)}</code>"
+                                                    for e in p.reference.u_exprs)),
+                     ("reference x_d(t0)", _vector(p.reference.x0))]
+    if p.physical is not None:
+        rows.append(("physical plant", f"{html.escape(p.physical.kind)} "
+                     + html.escape(", ".join(f"{k} = {v:g}" for k, v in p.physical.params.items()))))
+    cost = ("J = ½∫(x'Qx + u'Ru) dt + ½ x(tf)'S x(tf)"
+            + ("; x is the tracking error and u the feedback part v = u − u_d" if p.is_tracking else ""))
+    desc = p.data.get("description", "")
+    return (f'<section id="problem"><h2>Problem</h2><p>{html.escape(desc)}</p><p>{html.escape(cost)}.</p>'
+            + _table(["item", "value"], rows, left=2) + "</section>")
+
+
+def optimum_section(comp):
+    o = comp.optimal
+    status_cls = "ok" if o.status == "optimal" else "bad"
+    rows = [("status", f'<span class="{status_cls}">{html.escape(o.status)}</span>'),
+            ("optimal cost J*", _fmt(o.cost, 10)), ("Ipopt iterations", str(o.iterations)),
+            ("mesh", html.escape(", ".join(f"{k} = {v}" for k, v in o.mesh.items()))),
+            ("build / solve time", f"{_fmt(o.build_time_s, 3)} s / {_fmt(o.solve_time_s, 3)} s")]
+    rows += [(f"PMP {k.replace('_', ' ')}", _fmt(v)) for k, v in o.pmp.items()]
+    for label, data in (("mesh convergence", o.convergence), ("indirect cross-check", o.indirect)):
+        if data:
+            rows += [(f"{label}: {k.replace('_', ' ')}", _fmt(v)) for k, v in data.items()
+                     if isinstance(v, (int, float, str, bool)) or v is None]
+    text = ("The reference optimum is the direct-collocation solution of the problem, solved by "
+            "Ipopt with exact derivatives. Its certificate: the costates recovered from the "
+            "collocation multipliers satisfy Pontryagin's conditions to the residuals below; the "
+            "cost is re-computed on a refined mesh; the state-costate boundary-value problem is "
+            "solved independently (scipy <code>solve_bvp</code>) from it.")
+    return (f'<section id="optimum"><h2>The optimum and its certificate</h2><p>{text}</p>'
+            + _table(["item", "value"], rows, left=2) + "</section>")
+
+
+def laws_section(comp):
+    rows = []
+    for name, res in comp.laws.items():
+        m = res.metrics
+        gap = "—" if m.gap is None else f"{100 * m.gap:+.3f} %"
+        rows.append([f"<b>{html.escape(name)}</b>", html.escape(res.law.title), _fmt(m.cost, 8), gap,
+                     _fmt(m.residue_l2), _fmt(m.residue_max), _fmt(m.residue0), _fmt(m.final_error),
+                     _fmt(m.rate, 4), html.escape(res.trajectory.status)])
+    header = ["law", "description", "cost J", "gap to J*", "∫‖E‖² dt", "max ‖E‖²", "‖E(t0)‖²",
+              "‖x(tf)‖", "rate", "status"]
+    return ('<section id="laws"><h2>Feedback laws against the optimum</h2>'
+            f"<p>Optimal cost J* = {_fmt(comp.optimal.cost, 10)}. The gap is J/J* − 1 on the same "
+            "horizon, initial state and cost. The residue E(t) = Ṗx + P f + Qx + (∂f/∂x)'Px measures "
+            "how far λ = P(t)x is from the costate equation; the rate is the fitted exponential "
+            "decay of ‖x(t)‖ on the second half of the horizon.</p>"
+            + _table(header, rows, left=2) + "</section>")
+
+
+def summary_section(comp, gap_times):
+    """Plain-language reading of the numbers: how far each law is from the optimum, and why."""
+    o = comp.optimal
+    parts = [f"The optimum costs J* = {_fmt(o.cost, 8)} (status {html.escape(o.status)})."]
+    ranked = sorted(comp.laws.items(), key=lambda kv: kv[1].metrics.cost)
+    for name, res in ranked:
+        m = res.metrics
+        t90 = gap_times.get(name)
+        why = ""
+        if t90 is not None:
+            why = (f" 90 % of its extra cost is incurred by t = {_fmt(t90, 3)}, "
+                   + ("so the gap comes from the transient." if t90 < 0.35 * (comp.problem.tf - comp.problem.t0)
+                      + comp.problem.t0 else "so the gap builds up over the whole horizon."))
+        parts.append(f"<b>{html.escape(name)}</b> ({html.escape(res.law.title)}) costs {_fmt(m.cost, 6)}, "
+                     f"{100 * m.gap:.2f} % above the optimum; ∫‖E‖² = {_fmt(m.residue_l2, 4)}.{why}")
+    names = [n for n, _ in ranked]
+    if len(names) > 1:
+        lo = min(comp.laws.items(), key=lambda kv: kv[1].metrics.residue_l2)[0]
+        cheap = names[0]
+        if lo != cheap:
+            parts.append(f"The smallest residue ({html.escape(lo)}) does not give the smallest cost "
+                         f"({html.escape(cheap)}): minimising the residue pointwise in time is not the "
+                         "same as minimising J.")
+    return '<section id="summary" class="summary"><h2>Reading</h2><p>' + "</p><p>".join(parts) + "</p></section>"
+
+
+def figures_section(figures):
+    items = []
+    for k, fig in enumerate(figures, 1):
+        data = base64.b64encode(fig.png).decode("ascii")
+        seed = f' <span class="seed">Reproduces {html.escape(fig.seed)}.</span>' if fig.seed else ""
+        items.append(f'<figure id="fig-{fig.key}"><img alt="{html.escape(fig.title)}" '
+                     f'src="data:image/png;base64,{data}"><figcaption><b>Figure {k}. '
+                     f"{html.escape(fig.title)}.</b> {html.escape(fig.caption)}{seed}</figcaption></figure>")
+    return '<section id="figures"><h2>Figures</h2>' + "".join(items) + "</section>"
+
+
+def notes_section(figures):
+    seeds = [f"<li>{html.escape(f.seed)}: Figure “{html.escape(f.title)}”</li>" for f in figures if f.seed]
+    body = ("<p>Figures of the source papers reproduced here (same quantities, our computation):</p><ul>"
+            + "".join(seeds) + "</ul>") if seeds else "<p>No figure of the source papers applies to this problem.</p>"
+    return '<section id="notes"><h2>Notes</h2>' + body + "</section>"
+
+
+def render(comp, figures, gap_times, timestamp):
+    """The report page as a string."""
+    title = f"Optimality comparison — {comp.problem.name}"
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\"><title>{html.escape(title)}</title>"
+            f"<style>{CSS}</style></head><body>\n<h1>{html.escape(title)}</h1>\n"
+            f'<p class="timestamp" data-timestamp="1">Generated {html.escape(timestamp)}</p>\n'
+            + summary_section(comp, gap_times) + "\n" + problem_section(comp) + "\n"
+            + optimum_section(comp) + "\n" + laws_section(comp) + "\n" + figures_section(figures) + "\n"
+            + notes_section(figures) + "\n</body></html>\n")
