@@ -7,12 +7,15 @@ The public API:
 """
 from importlib.metadata import PackageNotFoundError, version
 
+from .gramians import ucc_report
 from .problem import Problem, ProblemError, load_problem
 from .resources import builtin_names
+from .riccati import solve_riccati
 
 try:
     __version__ = version("ocp_chained")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0"
 
-__all__ = ["Problem", "ProblemError", "load_problem", "builtin_names", "__version__"]
+__all__ = ["Problem", "ProblemError", "load_problem", "builtin_names", "solve_riccati",
+           "ucc_report", "__version__"]
