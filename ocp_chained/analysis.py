@@ -19,9 +19,10 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import trapezoid
+from scipy.integrate import cumulative_trapezoid, trapezoid
 
-__all__ = ["LawMetrics", "residue_function", "residue", "law_metrics", "convergence_rate"]
+__all__ = ["LawMetrics", "residue_function", "residue", "law_metrics", "convergence_rate",
+           "running_cost_history", "gap_time"]
 
 
 def residue_function(problem, law=None):
@@ -141,3 +142,22 @@ def law_metrics(traj, E, optimal_cost=None):
                       residue_l2=float(trapezoid(e2, traj.t)), residue_max=float(e2.max()),
                       residue0=float(e2[0]), final_error=float(np.linalg.norm(traj.x[-1])),
                       rate=convergence_rate(traj.t, traj.x))
+
+
+def running_cost_history(problem, t, x, u):
+    """``1/2 ∫_{t0}^{t} (x'Qx + u'Ru)`` on the grid ``t`` (cumulative trapezoid)."""
+    x, u = np.asarray(x), np.asarray(u)
+    L = 0.5 * (np.einsum("ki,ij,kj->k", x, problem.Q, x) + np.einsum("ki,ij,kj->k", u, problem.R, u))
+    return cumulative_trapezoid(L, t, initial=0.0)
+
+
+def gap_time(t, running_cost, t_opt, running_cost_opt, fraction=0.9):
+    """First time by which ``fraction`` of the final excess cost over the optimum is incurred.
+
+    The excess is ``J_law(t) - J*(t)`` (running costs, the optimum's interpolated onto
+    ``t``); ``None`` when the law is not more expensive than the optimum.
+    """
+    excess = np.asarray(running_cost) - np.interp(t, t_opt, running_cost_opt)
+    if excess[-1] <= 0:
+        return None
+    return float(t[np.argmax(excess >= fraction * excess[-1])])

@@ -15,10 +15,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .analysis import LawMetrics, law_metrics, residue
+from .io import atomic_write_json, atomic_write_npz
 from .laws import applicable_laws, law_factory, make_law
 from .simulate import Simulator, Trajectory
 
-__all__ = ["Comparison", "LawResult", "compare"]
+__all__ = ["Comparison", "LawResult", "compare", "write_comparison"]
 
 
 @dataclass
@@ -69,7 +70,9 @@ class Comparison:
             "problem": self.problem.name,
             "optimal": {"cost": float(opt.cost), "status": opt.status,
                         "iterations": int(opt.iterations), "mesh": dict(opt.mesh),
-                        "pmp": dict(opt.pmp)},
+                        "build_time_s": float(opt.build_time), "solve_time_s": float(opt.solve_time),
+                        "pmp": dict(opt.pmp), "convergence": opt.convergence,
+                        "indirect": opt.indirect},
             "laws": {},
         }
         for name, res in self.laws.items():
@@ -83,8 +86,6 @@ class Comparison:
         """The ``comparison.npz`` content: the optimum's and each law's trajectories."""
         opt = self.optimal
         out = {"optimal_t": opt.t, "optimal_x": opt.x, "optimal_u": opt.u, "optimal_lam": opt.lam}
-        if opt.u.shape[0] != opt.t.shape[0] and hasattr(opt, "t_u"):
-            out["optimal_t_u"] = opt.t_u
         for name, res in self.laws.items():
             tr = res.trajectory
             out.update({f"{name}_t": tr.t, f"{name}_x": tr.x, f"{name}_u": tr.u,
@@ -94,8 +95,17 @@ class Comparison:
         return out
 
 
+def write_comparison(comp, out_dir):
+    """Write ``comparison.json`` and ``comparison.npz`` into ``out_dir`` (atomically)."""
+    from pathlib import Path
+    out = Path(out_dir)
+    atomic_write_json(out / "comparison.json", comp.summary())
+    atomic_write_npz(out / "comparison.npz", **comp.arrays())
+    return out / "comparison.json", out / "comparison.npz"
+
+
 def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, progress=None,
-            **solve_options):
+            checks=True, **solve_options):
     """Compare feedback laws with the optimum on ``problem``.
 
     Parameters
@@ -111,6 +121,8 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
         A Riccati solution (``P(t)``, ``Pdot(t)``) to reuse; solved when omitted.
     progress : callable, optional
         Called with a one-line message at each stage.
+    checks : bool
+        Certify the optimum: mesh convergence and the indirect TPBVP cross-check.
     **solve_options
         Passed to :func:`ocp_chained.solve_optimal`.
 
@@ -134,7 +146,8 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
     built = [make_law(name, problem, **_shared(name, riccati)) for name in names]
     say("optimum: direct collocation + Ipopt")
     t0 = time.perf_counter()
-    optimal = solve_optimal(problem, solver=solver, **solve_options)
+    optimal = solve_optimal(problem, solver=solver, convergence=checks, indirect=checks,
+                            **solve_options)
     times["optimal_s"] = time.perf_counter() - t0
     results = {}
     for law in built:

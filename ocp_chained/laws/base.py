@@ -95,8 +95,8 @@ def law_names():
 
 
 def applicable_laws(problem):
-    """Names of the registered laws meant for ``problem``, sorted."""
-    return [name for name, entry in sorted(_LAWS.items()) if entry[2](problem)]
+    """Names of the registered laws meant for ``problem``, in registration order."""
+    return [name for name, entry in _LAWS.items() if entry[2](problem)]
 
 
 def law_factory(name):

@@ -1,0 +1,64 @@
+"""The optimality-comparison report: one self-contained HTML file plus JSON, NPZ and PNGs.
+
+``report(comparison, out_dir)`` writes ``report.html`` (figures embedded as data URIs, no
+external resources), ``comparison.json`` / ``comparison.npz`` and every figure as a PNG;
+all files are written atomically. The page is a function of the comparison except for one
+line marked ``data-timestamp``.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+from pathlib import Path
+
+from ..analysis import gap_time, running_cost_history
+from ..compare import write_comparison
+from ..io import atomic_write_bytes, atomic_write_text
+from .figures import build_figures
+from .html import render
+
+__all__ = ["report", "ucc_for_report"]
+
+
+def ucc_for_report(problem):
+    """The UCC report shown in the report (window: 20 or a third of the horizon)."""
+    from ..gramians import ucc_report
+    window = min(20.0, (problem.tf - problem.t0) / 3)
+    return ucc_report(problem, window=window, num=201)
+
+
+def report(comparison, out_dir, progress=None, timestamp=None):
+    """Write the report of ``comparison`` into ``out_dir``.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        From :func:`ocp_chained.compare`.
+    out_dir : path-like
+        Created if missing.
+    progress : callable, optional
+        Called with a one-line message per stage.
+    timestamp : str, optional
+        The text of the marked timestamp line (default: now, UTC, ISO 8601).
+
+    Returns
+    -------
+    pathlib.Path
+        The path of ``report.html``.
+    """
+    say = progress or (lambda msg: None)
+    out = Path(out_dir)
+    comp = comparison
+    say("controllability report of the nominal linear system")
+    ucc = ucc_for_report(comp.problem)
+    say("figures")
+    figures = build_figures(comp, ucc)
+    opt = comp.optimal
+    j_opt = running_cost_history(comp.problem, opt.t, opt.x, opt.u)
+    gap_times = {name: gap_time(r.trajectory.t, r.trajectory.running_cost, opt.t, j_opt)
+                 for name, r in comp.laws.items()}
+    stamp = timestamp or _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+    say("writing files")
+    write_comparison(comp, out)
+    for k, fig in enumerate(figures, 1):
+        atomic_write_bytes(out / f"figure{k:02d}_{fig.key}.png", fig.png)
+    return atomic_write_text(out / "report.html", render(comp, figures, gap_times, ucc, stamp))

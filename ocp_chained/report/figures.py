@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..analysis import running_cost_history  # noqa: E402
 from .physical import physical_path  # noqa: E402
 
 DPI = 110
@@ -107,7 +108,7 @@ def cost_figure(comp, colors):
     opt = comp.optimal
     fig, ax = plt.subplots(figsize=(9, 3.6))
     _law_lines(ax, comp, lambda r: (r.trajectory.t, r.trajectory.running_cost), colors,
-               (opt.t, opt.running_cost))
+               (opt.t, running_cost_history(comp.problem, opt.t, opt.x, opt.u)))
     ax.set_xlabel("t")
     ax.set_ylabel("½∫₀ᵗ (x'Qx + u'Ru)")
     ax.grid(alpha=0.3)
@@ -171,14 +172,12 @@ def ppr_snapshots_figure(comp, name):
     tr = comp.laws[name].trajectory
     lbar = _ppr_lbar(p)
     fig, ax = plt.subplots(figsize=(8, 5))
-    q = physical_path(p, tr.t, tr.x, tr.xd)
     qd = physical_path(p, tr.t, np.zeros_like(tr.x), tr.xd)
     ax.plot(qd[:, 0], qd[:, 1], color="black", lw=1.0, ls="--", label="reference joint path")
-    for k in np.flatnonzero(np.isclose((tr.t - tr.t[0]) / 0.25 % 1, 0, atol=1e-6) |
-                            np.isclose((tr.t - tr.t[0]) / 0.25 % 1, 1, atol=1e-6)):
-        if tr.t[k] > 8:
-            break
-        rx, ry, th = q[k, :3]
+    ts = np.arange(tr.t[0], min(tr.t[-1], tr.t[0] + 8.0) + 1e-9, 0.25)
+    at = lambda a: np.array([np.interp(ts, tr.t, col) for col in a.T]).T  # noqa: E731
+    q = physical_path(p, ts, at(tr.x), at(tr.xd))
+    for rx, ry, th in q[:, :3]:
         ax.plot([rx, rx + lbar * np.cos(th)], [ry, ry + lbar * np.sin(th)], color="tab:blue", lw=1)
         ax.plot(rx, ry, "o", mfc="none", color="tab:blue", ms=4)
     ax.set_aspect("equal", adjustable="datalim")

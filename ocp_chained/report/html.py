@@ -91,7 +91,7 @@ def optimum_section(comp):
     rows = [("status", f'<span class="{status_cls}">{html.escape(o.status)}</span>'),
             ("optimal cost J*", _fmt(o.cost, 10)), ("Ipopt iterations", str(o.iterations)),
             ("mesh", html.escape(", ".join(f"{k} = {v}" for k, v in o.mesh.items()))),
-            ("build / solve time", f"{_fmt(o.build_time_s, 3)} s / {_fmt(o.solve_time_s, 3)} s")]
+            ("build / solve time", f"{_fmt(o.build_time, 3)} s / {_fmt(o.solve_time, 3)} s")]
     rows += [(f"PMP {k.replace('_', ' ')}", _fmt(v)) for k, v in o.pmp.items()]
     for label, data in (("mesh convergence", o.convergence), ("indirect cross-check", o.indirect)):
         if data:
@@ -168,7 +168,27 @@ def notes_section(figures):
     return '<section id="notes"><h2>Notes</h2>' + body + "</section>"
 
 
-def render(comp, figures, gap_times, timestamp):
+def analysis_section(comp, ucc):
+    """Riccati and controllability facts behind the residue."""
+    p, ric = comp.problem, comp.riccati
+    t = np.linspace(p.t0, p.tf, 600)
+    eig = np.linalg.eigvalsh(np.asarray(ric.P(t)).reshape(t.size, p.nx, p.nx))
+    rows = [("eigenvalues of P(t) on the horizon", f"[{_fmt(eig.min())}, {_fmt(eig.max())}]")]
+    if ucc is not None:
+        rows += [("controllability window δ", _fmt(ucc.window)),
+                 ("min λ_min W_c(t, t+δ)", f"{_fmt(ucc.lambda_min_min)} at t = {_fmt(ucc.t_lambda_min, 4)}"),
+                 ("max λ_max W_c(t, t+δ)", _fmt(ucc.lambda_max_max)),
+                 ("max ‖Φ(t, t+δ)‖", _fmt(ucc.phi_norm_max)),
+                 ("verdict", html.escape(ucc.verdict + (f" (λ_min falls from t = {_fmt(ucc.trend_start, 4)})"
+                                                        if ucc.trend else "")))]
+    return ('<section id="analysis"><h2>Riccati solution and controllability</h2><p>P(t) solves the '
+            "differential Riccati equation of the nominal linear error system (seed 001 eq. 28 for "
+            "the chained form; the linearisation along the reference otherwise). The controllability "
+            "Gramian over sliding windows tests uniform complete controllability (seed 001 Def. 1).</p>"
+            + _table(["item", "value"], rows, left=2) + "</section>")
+
+
+def render(comp, figures, gap_times, ucc, timestamp):
     """The report page as a string."""
     title = f"Optimality comparison — {comp.problem.name}"
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
@@ -176,5 +196,6 @@ def render(comp, figures, gap_times, timestamp):
             f"<style>{CSS}</style></head><body>\n<h1>{html.escape(title)}</h1>\n"
             f'<p class="timestamp" data-timestamp="1">Generated {html.escape(timestamp)}</p>\n'
             + summary_section(comp, gap_times) + "\n" + problem_section(comp) + "\n"
-            + optimum_section(comp) + "\n" + laws_section(comp) + "\n" + figures_section(figures) + "\n"
+            + optimum_section(comp) + "\n" + laws_section(comp) + "\n" + analysis_section(comp, ucc) + "\n"
+            + figures_section(figures) + "\n"
             + notes_section(figures) + "\n</body></html>\n")
