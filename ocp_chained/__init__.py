@@ -8,6 +8,7 @@ The public API:
 from importlib.metadata import PackageNotFoundError, version
 
 from .gramians import ucc_report
+from .optimal import OptimalSolution, solve_optimal
 from .problem import Problem, ProblemError, load_problem
 from .resources import builtin_names
 from .riccati import solve_riccati
@@ -17,5 +18,6 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0"
 
-__all__ = ["Problem", "ProblemError", "load_problem", "builtin_names", "solve_riccati",
+__all__ = ["Problem", "ProblemError", "load_problem", "builtin_names", "solve_optimal",
+           "OptimalSolution", "solve_riccati",
            "ucc_report", "__version__"]

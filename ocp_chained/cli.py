@@ -65,6 +65,49 @@ def cmd_show(args):
     return EXIT_OK
 
 
+def _fmt(value, spec=".3g"):
+    return "-" if value is None else format(value, spec)
+
+
+def _print_summary(sol):
+    pmp, m = sol.pmp, sol.mesh
+    print(f"{sol.problem}: {sol.status}  cost {sol.cost:.12g}  ({sol.iterations} Ipopt iterations; "
+          f"build {sol.build_time:.3f} s, solve {sol.solve_time:.3f} s)")
+    print(f"  mesh: {m['scheme']} degree {m['degree']}, N = {m['N']}")
+    kind = "autonomous" if pmp["autonomous"] else "time-varying, not expected constant"
+    print(f"  PMP: H spread {_fmt(pmp['hamiltonian_spread'])} ({kind}), max |dH/du| "
+          f"{_fmt(pmp['stationarity_max'])}, max |lam' + dH/dx| {_fmt(pmp['costate_residual_max'])}, "
+          f"transversality {_fmt(pmp['transversality'])}")
+    conv = sol.convergence
+    if conv is not None:
+        print(f"  mesh convergence: N = {conv['N']}, |J_N - J_2N| = {_fmt(conv['error_estimate'])} "
+              f"(relative {_fmt(conv['relative_error_estimate'])}), max state difference "
+              f"{_fmt(conv['state_error_estimate'])}, observed order {_fmt(conv['observed_order'], '.2f')}")
+    ind = sol.indirect
+    if ind is not None:
+        if ind["status"] == "skipped":
+            print(f"  indirect check: skipped ({ind['reason']})")
+        else:
+            print(f"  indirect check ({ind['status']}, {ind['nodes']} nodes): relative differences "
+                  f"cost {_fmt(ind['cost_rel_diff'])}, x {_fmt(ind['x_rel_diff'])}, "
+                  f"lam {_fmt(ind['lam_rel_diff'])}")
+
+
+def cmd_solve(args):
+    from .io import write_solution
+    from .optimal import solve_optimal
+    from .presets import load_preset
+    problem = load_problem(args.problem, parse_sets(args.set))
+    preset = load_preset(args.solver)
+    checks = not args.no_checks
+    sol = solve_optimal(problem, solver=preset, verbose=not args.quiet, convergence=checks,
+                        indirect=checks)
+    paths = write_solution(sol, args.out)
+    _print_summary(sol)
+    print("  wrote " + ", ".join(str(p_) for p_ in paths))
+    return EXIT_OK if sol.success else EXIT_NOT_CONVERGED
+
+
 def _add_problem_args(p):
     p.add_argument("problem", metavar="PROBLEM",
                    help="a built-in problem name (see 'ocp-chained list') or a path to a TOML file")
@@ -86,6 +129,20 @@ def build_parser():
                        description="Validate a problem and print it, defaults resolved, as JSON.")
     _add_problem_args(p)
     p.set_defaults(func=cmd_show)
+    p = sub.add_parser("solve", help="solve a problem by direct collocation (the true optimum)",
+                       description="Solve a problem by direct collocation and Ipopt; write "
+                                   "solution.json and solution.npz. Exit status 3 (files still "
+                                   "written) when Ipopt does not converge.")
+    _add_problem_args(p)
+    p.add_argument("--solver", default="default", metavar="PRESET",
+                   help="solver preset: a built-in name (see 'ocp-chained list') or a TOML file "
+                        "(default: %(default)s)")
+    p.add_argument("--out", default=".", metavar="DIR",
+                   help="folder for solution.json and solution.npz (default: the current folder)")
+    p.add_argument("--quiet", action="store_true", help="do not show Ipopt's iteration lines")
+    p.add_argument("--no-checks", action="store_true",
+                   help="skip the mesh-convergence and indirect (TPBVP) cross-checks")
+    p.set_defaults(func=cmd_solve)
     return parser
 
 

@@ -1,0 +1,177 @@
+"""Indirect cross-check: the state-costate boundary-value problem, by ``scipy.integrate.solve_bvp``.
+
+The control is eliminated through ``H_u = 0``. For dynamics affine in ``u`` (every
+built-in model) this is the closed form ``u = -R^-1 f_u(t, x)' lam``. Otherwise ``H_u = 0``
+is solved by a CasADi Newton rootfinder started from the same formula with ``f_u`` taken
+at ``u = 0``; derivatives through it follow from the implicit-function theorem. The
+Hamiltonian system
+
+    x' = f(t, x, u*),   lam' = -H_x(t, x, u*, lam),
+
+with ``x(t0) = x0`` and ``x(T) = xf`` (fixed final state) or ``lam(T) = S x(T)`` (free), is
+solved from the collocation solution (states and costates on its grid as the initial
+mesh and guess). The right-hand side and its Jacobian are CasADi Functions evaluated on
+all nodes at once (``solve_bvp`` passes arrays of shape ``(2 nx, m)``).
+
+Input or state bounds would need switching or junction conditions; problems with finite
+bounds are reported as skipped.
+"""
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_bvp
+
+__all__ = ["IndirectCheck", "indirect_check"]
+
+_GAUSS = np.polynomial.legendre.leggauss(5)
+
+
+class IndirectCheck:
+    """The TPBVP of ``problem`` as CasADi Functions (built once).
+
+    Parameters
+    ----------
+    problem : Problem
+
+    Attributes
+    ----------
+    control_affine : bool
+        Whether ``u*`` is the closed form (else a Newton rootfinder).
+    """
+
+    def __init__(self, problem):
+        self.problem = p = problem
+        nx, nu = p.nx, p.nu
+        t, y, xd, uu = ca.SX.sym("t"), ca.SX.sym("y", 2 * nx), ca.SX.sym("xd", p.nxd), ca.SX.sym("u", nu)
+        x, lam = y[:nx], y[nx:]
+        f = p.dynamics(t, x, uu, xd)
+        H = p.running_cost(x, uu) + ca.dot(lam, f)
+        fu = ca.jacobian(f, uu)
+        self.control_affine = not ca.depends_on(fu, uu)
+        # u = -R^-1 f_u' lam, with f_u at u = 0: exact for control-affine dynamics
+        u_lin = -ca.mtimes(ca.DM(np.linalg.inv(p.R)), ca.mtimes(ca.substitute(fu, uu, 0 * uu).T, lam))
+        parts = ca.Function("parts", [t, y, xd, uu], [f, ca.gradient(H, x), p.running_cost(x, uu)])
+        if self.control_affine:
+            u_star = u_lin
+        else:  # H_u(u) = 0 by Newton from u_lin; a rootfinder is an MX node
+            args = ca.vertcat(t, y, xd)
+            newton = ca.rootfinder("u_star", "newton", ca.Function("Hu", [uu, args], [ca.gradient(H, uu)]),
+                                   {"abstol": 1e-14})
+            start = ca.Function("u_lin", [t, y, xd], [u_lin])
+            t, y, xd = ca.MX.sym("t"), ca.MX.sym("y", 2 * nx), ca.MX.sym("xd", p.nxd)
+            u_star = newton(start(t, y, xd), ca.vertcat(t, y, xd))
+        f_s, Hx_s, L_s = parts(t, y, xd, u_star)
+        rhs = ca.vertcat(f_s, -Hx_s)
+        self._rhs = ca.Function("rhs", [t, y, xd], [rhs])
+        self._jac = ca.Function("rhs_jac", [t, y, xd], [ca.jacobian(rhs, y)])
+        self._u = ca.Function("u_star", [t, y, xd], [u_star])
+        self._L = ca.Function("L", [t, y, xd], [L_s])
+
+    def _xd(self, t):
+        p = self.problem
+        return p.reference_state(t).T if p.uses_reference_state else np.zeros((p.nxd, t.size))
+
+    def _call(self, fun, t, y):
+        """Evaluate ``fun`` on all columns at once (a CasADi Function called with m columns
+        evaluates through ``Function.map(m)``)."""
+        return fun(t.reshape(1, -1), y, self._xd(t)).full()
+
+    def fun(self, t, y):
+        """``solve_bvp`` right-hand side: ``(m,), (2nx, m) -> (2nx, m)``."""
+        return self._call(self._rhs, t, y)
+
+    def fun_jac(self, t, y):
+        """``solve_bvp`` Jacobian: ``(m,), (2nx, m) -> (2nx, 2nx, m)``."""
+        n2 = y.shape[0]
+        J = self._call(self._jac, t, y)  # (2nx, 2nx*m), blocks side by side
+        return J.reshape(n2, t.size, n2).transpose(0, 2, 1)
+
+    def controls(self, t, y):
+        """``u*`` at the columns of ``y``: array ``(m, nu)``."""
+        return self._call(self._u, t, y).T
+
+    def cost(self, sol):
+        """Cost of a ``solve_bvp`` solution (5-point Gauss quadrature on each of its intervals)."""
+        nodes, weights = _GAUSS
+        a, b = sol.x[:-1], sol.x[1:]
+        tq = (0.5 * (b - a)[:, None] * (nodes[None, :] + 1) + a[:, None]).ravel()
+        L = self._call(self._L, tq, sol.sol(tq)).ravel().reshape(a.size, nodes.size)
+        J = float(np.sum(0.5 * (b - a) * (L @ weights)))
+        S = self.problem.terminal_weight()
+        if S is not None:
+            xT = sol.y[:self.problem.nx, -1]
+            J += 0.5 * float(xT @ S @ xT)
+        return J
+
+    def run(self, solution, tol=1e-8, max_nodes=200000):
+        """Solve the TPBVP from ``solution`` and compare.
+
+        Parameters
+        ----------
+        solution : OptimalSolution
+        tol : float, default 1e-8
+            ``solve_bvp`` tolerance (relative collocation residual and boundary residual).
+        max_nodes : int, default 200000
+
+        Returns
+        -------
+        dict
+            ``status`` ("converged", ``solve_bvp``'s message, or "skipped"), ``reason``
+            (when skipped), ``nodes``, ``time_s``, ``cost``, ``cost_rel_diff``
+            (``|J_ind - J| / |J|``), ``x_max_diff`` and ``lam_max_diff`` (max absolute
+            differences on the solution grid), ``x_rel_diff`` and ``lam_rel_diff`` (the same
+            divided by max ``|x|``, max ``|lam|``), ``u_max_diff``, ``control_affine``.
+        """
+        p = self.problem
+        bounded = [k for k in ("u_min", "u_max", "x_min", "x_max") if np.any(np.isfinite(getattr(p, k)))]
+        if bounded:
+            names = ", ".join("bounds." + k for k in bounded)
+            return {"status": "skipped", "control_affine": self.control_affine,
+                    "reason": f"finite bounds ({names}) need switching/junction conditions"}
+        nx = p.nx
+        x0 = solution.x[0]
+        S = p.terminal_weight()
+        S = np.zeros((nx, nx)) if S is None else np.asarray(S)
+        I, Z = np.eye(nx), np.zeros((nx, nx))
+        if p.xf is not None:
+            xf = p.xf
+
+            def bc(ya, yb):
+                return np.concatenate([ya[:nx] - x0, yb[:nx] - xf])
+            jac_a, jac_b = np.block([[I, Z], [Z, Z]]), np.block([[Z, Z], [I, Z]])
+        else:
+            def bc(ya, yb):
+                return np.concatenate([ya[:nx] - x0, yb[nx:] - S @ yb[:nx]])
+            jac_a, jac_b = np.block([[I, Z], [Z, Z]]), np.block([[Z, Z], [-S, I]])
+        y0 = np.vstack([solution.x.T, solution.lam.T])
+        start = time.perf_counter()
+        sol = solve_bvp(self.fun, bc, solution.t, y0, fun_jac=self.fun_jac,
+                        bc_jac=lambda ya, yb: (jac_a, jac_b), tol=tol, bc_tol=tol,
+                        max_nodes=max_nodes)
+        elapsed = time.perf_counter() - start
+        ym = sol.sol(solution.mesh_points)
+        dx = float(np.max(np.abs(ym[:nx].T - solution.x_mesh)))
+        dl = float(np.max(np.abs(ym[nx:].T - solution.lam_mesh)))
+        du = float(np.max(np.abs(self.controls(solution.t, sol.sol(solution.t)) - solution.u)))
+        J = self.cost(sol)
+        return {
+            "status": "converged" if sol.success else str(sol.message),
+            "nodes": int(sol.x.size),
+            "time_s": elapsed,
+            "cost": J,
+            "cost_rel_diff": abs(J - solution.cost) / abs(solution.cost) if solution.cost else abs(J),
+            "x_max_diff": dx,
+            "lam_max_diff": dl,
+            "x_rel_diff": dx / max(float(np.max(np.abs(solution.x_mesh))), np.finfo(float).tiny),
+            "lam_rel_diff": dl / max(float(np.max(np.abs(solution.lam_mesh))), np.finfo(float).tiny),
+            "u_max_diff": du,
+            "control_affine": self.control_affine,
+        }
+
+
+def indirect_check(problem, solution, **options):
+    """Solve the TPBVP of ``problem`` from ``solution`` (see :meth:`IndirectCheck.run`)."""
+    return IndirectCheck(problem).run(solution, **options)

@@ -1,0 +1,93 @@
+"""The result of a direct-collocation solve: :class:`OptimalSolution`."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["OptimalSolution"]
+
+
+@dataclass
+class OptimalSolution:
+    """An optimal trajectory with its costates and optimality diagnostics.
+
+    Arrays are sampled on the solution grid ``t``: the initial time, then for every mesh
+    interval its collocation points (and, for Legendre points, the interval end). Rows are
+    times.
+
+    Attributes
+    ----------
+    problem : str
+        Problem name.
+    status : str
+        ``"optimal"``, or Ipopt's return status (e.g. ``"Infeasible_Problem_Detected"``,
+        ``"Maximum_Iterations_Exceeded"``) when it did not converge.
+    cost : float
+        ``J = 1/2 ∫ (x'Qx + u'Ru) dt + 1/2 x(T)' S x(T)``, the running part by the
+        collocation quadrature.
+    t : ndarray, shape (m,)
+    x : ndarray, shape (m, nx)
+    u : ndarray, shape (m, nu)
+        Controls; at the collocation points they are NLP variables, elsewhere (``t0``, and
+        Legendre interval ends) the value of the interval's control polynomial.
+    lam : ndarray, shape (m, nx)
+        PMP costates (``H = L + lam' f``): the stage values at the collocation points (where
+        ``H_u = 0`` holds with ``u``), the mesh-point values elsewhere; see
+        :mod:`ocp_chained.optimal.pmp`.
+    iterations : int
+        Ipopt iterations.
+    build_time, solve_time : float
+        Seconds to build the NLP (graph, derivatives, solver) and to run Ipopt.
+    mesh : dict
+        ``N``, ``degree``, ``scheme``.
+    mesh_points : ndarray, shape (N+1,)
+        Interval boundaries.
+    x_mesh, lam_mesh : ndarray, shape (N+1, nx)
+        State and costate at the mesh points.
+    pmp : dict
+        Summary of the PMP residuals (:func:`ocp_chained.optimal.pmp.summary`).
+    hamiltonian : ndarray, shape (N+1,)
+        ``H`` at the mesh points.
+    t_collocation : ndarray, shape (N*degree,)
+        The collocation times (a subset of ``t``).
+    settings : dict
+        The solver settings used.
+    convergence, indirect : dict or None
+        Mesh-convergence and indirect (TPBVP) cross-checks, when run.
+    nlp : dict
+        Raw NLP vectors ``x``, ``lam_x``, ``lam_g`` and a ``layout`` key, for warm starts
+        of a solver with the same layout.
+    """
+
+    problem: str
+    status: str
+    cost: float
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    lam: np.ndarray
+    iterations: int
+    build_time: float
+    solve_time: float
+    mesh: dict
+    mesh_points: np.ndarray
+    x_mesh: np.ndarray
+    lam_mesh: np.ndarray
+    pmp: dict
+    hamiltonian: np.ndarray
+    t_collocation: np.ndarray
+    settings: dict
+    convergence: dict | None = None
+    indirect: dict | None = None
+    nlp: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def success(self):
+        """Whether Ipopt converged (``status == "optimal"``)."""
+        return self.status == "optimal"
+
+    def __repr__(self):
+        return (f"<OptimalSolution {self.problem!r}: {self.status}, cost={self.cost:.12g}, "
+                f"{self.iterations} iterations, {self.mesh['scheme']} d={self.mesh['degree']} "
+                f"N={self.mesh['N']}>")

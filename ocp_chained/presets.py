@@ -1,0 +1,210 @@
+"""Solver presets: collocation mesh and Ipopt settings (``solvers/*.toml``).
+
+A preset file has two tables, every key required::
+
+    description = "..."          # optional, shown by ``ocp-chained list``
+    [mesh]
+    scheme = "radau"             # "radau" or "legendre" collocation points
+    degree = 3                   # 1 .. 9 collocation points per interval
+    N = 200                      # number of mesh intervals
+    [ipopt]
+    tol = 1e-10                  # Ipopt's overall NLP error tolerance
+    max_iter = 500
+    print_level = 0              # 0 .. 12 (5 shows one line per iteration)
+    linear_solver = "mumps"
+
+Precedence when solving (:func:`resolve_settings`): the preset, then the problem's own
+``[mesh]`` table (``--set mesh.N=...`` goes there), then explicit keyword options.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from .problem import SCHEMES
+from .resources import builtin_names, builtin_path
+
+__all__ = ["PresetError", "SolverSettings", "load_preset", "resolve_settings"]
+
+LINEAR_SOLVERS = ("mumps", "ma27", "ma57", "ma77", "ma86", "ma97", "pardiso", "pardisomkl",
+                  "spral", "wsmp")
+
+
+class PresetError(ValueError):
+    """Invalid solver settings. ``field`` is the dotted key at fault."""
+
+    def __init__(self, field, message):
+        super().__init__(f"{field}: {message}")
+        self.field = field
+
+
+def _int(value, field, lo, hi=None):
+    if not isinstance(value, int) or isinstance(value, bool) or value < lo or (hi is not None and value > hi):
+        span = f"from {lo} to {hi}" if hi is not None else f">= {lo}"
+        raise PresetError(field, f"expected an integer {span}, got {value!r}")
+    return value
+
+
+def _positive(value, field):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or value <= 0:
+        raise PresetError(field, f"expected a positive number, got {value!r}")
+    return float(value)
+
+
+def _choice(value, field, choices):
+    if value not in choices:
+        raise PresetError(field, f"expected one of {list(choices)}, got {value!r}")
+    return value
+
+
+# field -> (table, validator)
+_FIELDS = {
+    "scheme": ("mesh", lambda v, f: _choice(v, f, SCHEMES)),
+    "degree": ("mesh", lambda v, f: _int(v, f, 1, 9)),
+    "N": ("mesh", lambda v, f: _int(v, f, 1)),
+    "tol": ("ipopt", _positive),
+    "max_iter": ("ipopt", lambda v, f: _int(v, f, 0)),
+    "print_level": ("ipopt", lambda v, f: _int(v, f, 0, 12)),
+    "linear_solver": ("ipopt", lambda v, f: _choice(v, f, LINEAR_SOLVERS)),
+}
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Validated solver settings.
+
+    Attributes
+    ----------
+    scheme : str
+        ``"radau"`` (Radau IIA points, the last one at the interval end) or ``"legendre"``
+        (Gauss-Legendre points, interior).
+    degree : int
+        Collocation points per interval (1 to 9); states are polynomials of this degree,
+        controls of one less.
+    N : int
+        Number of mesh intervals (ignored when an explicit mesh is given to the solver).
+    tol, max_iter, print_level, linear_solver
+        The Ipopt options of the same names.
+    name : str
+        Preset name (file stem) the settings came from.
+    description : str
+    source : str or None
+        Path of the preset file.
+    """
+
+    scheme: str
+    degree: int
+    N: int
+    tol: float
+    max_iter: int
+    print_level: int
+    linear_solver: str
+    name: str = "custom"
+    description: str = ""
+    source: str | None = None
+
+    def replace(self, prefix="", **changes):
+        """A copy with ``changes`` applied and validated (``None`` values are ignored).
+
+        ``prefix`` is prepended to field names in error messages (e.g. ``"mesh."`` for
+        a problem's mesh table).
+        """
+        clean = {}
+        for key, value in changes.items():
+            if value is None:
+                continue
+            if key not in _FIELDS:
+                raise PresetError(prefix + key, f"unknown solver setting; expected one of {sorted(_FIELDS)}")
+            clean[key] = _FIELDS[key][1](value, prefix + key)
+        return dataclasses.replace(self, **clean)
+
+    def ipopt_options(self, verbose=False):
+        """Options for ``casadi.nlpsol("ipopt")``: these settings, the exact Hessian, no CasADi
+        timing output, and print level at least 5 (one line per iteration) when ``verbose``."""
+        level = max(self.print_level, 5) if verbose else self.print_level
+        return {"ipopt.tol": self.tol, "ipopt.max_iter": self.max_iter,
+                "ipopt.print_level": level, "ipopt.linear_solver": self.linear_solver,
+                "ipopt.hessian_approximation": "exact", "ipopt.sb": "yes",
+                "print_time": False}
+
+    def to_dict(self):
+        """Plain dictionary of the settings (for result files)."""
+        return dataclasses.asdict(self)
+
+
+def load_preset(name_or_path="default"):
+    """Load and validate a preset.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like
+        A built-in preset name (``default``, ``accurate``, ``fast``; see ``ocp-chained list``)
+        or a path to a TOML file.
+
+    Returns
+    -------
+    SolverSettings
+
+    Raises
+    ------
+    PresetError
+        Naming the offending field (``"solver"`` for an unknown preset).
+    """
+    text = str(name_or_path)
+    path = Path(text)
+    if not (path.suffix == ".toml" or path.parent != Path(".") or path.is_file()):
+        path = builtin_path("solvers", text)
+        if path is None:
+            raise PresetError("solver", f"unknown preset {text!r}; built-in presets are "
+                              f"{builtin_names('solvers')} (or give a path to a .toml file)")
+    if not path.is_file():
+        raise PresetError("solver", f"no such preset file {text!r}")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise PresetError("solver", f"{path} is not valid TOML: {exc}") from None
+    for key in data:
+        if key not in ("description", "mesh", "ipopt"):
+            raise PresetError(key, f"unknown key in preset {path.name}; expected description, mesh, ipopt")
+    values = {}
+    for table in ("mesh", "ipopt"):
+        section = data.get(table)
+        if not isinstance(section, dict):
+            raise PresetError(table, f"missing table [{table}] in preset {path.name}")
+        known = [k for k, (t, _) in _FIELDS.items() if t == table]
+        for key in section:
+            if key not in known:
+                raise PresetError(f"{table}.{key}",
+                                  f"unknown key in preset {path.name}; expected one of {known}")
+        for key in known:
+            if key not in section:
+                raise PresetError(f"{table}.{key}", f"missing required key in preset {path.name}")
+            values[key] = _FIELDS[key][1](section[key], f"{table}.{key}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise PresetError("description", "expected a string")
+    return SolverSettings(**values, name=path.stem, description=description, source=str(path))
+
+
+def resolve_settings(problem, solver="default", **overrides):
+    """Settings for solving ``problem``: preset, then ``problem.mesh``, then ``overrides``.
+
+    Parameters
+    ----------
+    problem : Problem
+    solver : str, path-like or SolverSettings
+        A preset name or file, or settings already loaded.
+    **overrides
+        Any :class:`SolverSettings` field (``N``, ``degree``, ``scheme``, ``tol``, ...);
+        ``None`` means "not given".
+
+    Returns
+    -------
+    SolverSettings
+    """
+    settings = solver if isinstance(solver, SolverSettings) else load_preset(solver)
+    return settings.replace(prefix="mesh.", **problem.mesh).replace(**overrides)
