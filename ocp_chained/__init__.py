@@ -4,14 +4,22 @@ The public API:
 
 - :func:`load_problem` / :class:`Problem`: problem files (TOML) and validation.
 - :mod:`ocp_chained.models`: symbolic CasADi models and their chained-form transforms.
+- :func:`solve_optimal` -> :class:`OptimalSolution`: the true optimum (direct collocation).
+- :func:`solve_riccati`, :func:`ucc_report`: Riccati solutions, controllability checks.
+- :mod:`ocp_chained.laws`, :func:`simulate`: feedback laws and closed-loop simulation.
+- :func:`compare` -> :class:`Comparison`, :func:`report`: laws against the optimum.
 """
 from importlib.metadata import PackageNotFoundError, version
 
+from . import laws
+from .compare import Comparison, compare
 from .gramians import ucc_report
 from .optimal import OptimalSolution, solve_optimal
 from .problem import Problem, ProblemError, load_problem
+from .report import report
 from .resources import builtin_names
 from .riccati import solve_riccati
+from .simulate import Trajectory, simulate
 
 try:
     __version__ = version("ocp_chained")
@@ -19,5 +27,5 @@ except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0"
 
 __all__ = ["Problem", "ProblemError", "load_problem", "builtin_names", "solve_optimal",
-           "OptimalSolution", "solve_riccati",
-           "ucc_report", "__version__"]
+           "OptimalSolution", "solve_riccati", "ucc_report", "laws", "simulate", "Trajectory",
+           "compare", "Comparison", "report", "__version__"]

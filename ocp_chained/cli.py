@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 
 from . import __version__
 from .problem import load_problem
@@ -108,6 +109,76 @@ def cmd_solve(args):
     return EXIT_OK if sol.success else EXIT_NOT_CONVERGED
 
 
+def _progress(quiet):
+    """A progress printer on stderr (stdout keeps the results)."""
+    if quiet:
+        return None
+    start = time.perf_counter()
+    return lambda msg: print(f"[{time.perf_counter() - start:7.2f} s] {msg}", file=sys.stderr, flush=True)
+
+
+def _law_list(text):
+    names = [n.strip() for n in (text or "").split(",") if n.strip()]
+    if text is not None and not names:
+        raise UsageError("--laws: expected a comma-separated list of law names")
+    return names or None
+
+
+def _comparison(args):
+    from .compare import compare
+    problem = load_problem(args.problem, parse_sets(args.set))
+    comp = compare(problem, laws=_law_list(args.laws), solver=args.solver,
+                   progress=_progress(args.quiet), checks=not args.no_checks,
+                   guess_law=args.guess_law)
+    return comp
+
+
+def _print_comparison(comp):
+    opt = comp.optimal
+    print(f"{comp.problem.name}: optimum {opt.status}, J* = {opt.cost:.10g} "
+          f"({opt.iterations} Ipopt iterations, {opt.mesh['scheme']} d = {opt.mesh['degree']}, "
+          f"N = {opt.mesh['N']})")
+    width = max(len(n) for n in comp.laws)
+    print(f"  {'law':{width}s}  {'cost J':>12s}  {'gap':>10s}  {'∫|E|² dt':>11s}  {'max |E|²':>11s}  "
+          f"{'|x(tf)|':>10s}")
+    for name, res in comp.laws.items():
+        m = res.metrics
+        print(f"  {name:{width}s}  {m.cost:12.6g}  {100 * m.gap:+9.3f}%  {m.residue_l2:11.4g}  "
+              f"{m.residue_max:11.4g}  {m.final_error:10.3g}")
+
+
+def cmd_compare(args):
+    from .compare import write_comparison
+    comp = _comparison(args)
+    paths = write_comparison(comp, args.out)
+    _print_comparison(comp)
+    print("  wrote " + ", ".join(str(p_) for p_ in paths))
+    return EXIT_OK if comp.optimal.success else EXIT_NOT_CONVERGED
+
+
+def cmd_report(args):
+    from .report import report
+    comp = _comparison(args)
+    path = report(comp, args.out, progress=_progress(args.quiet))
+    _print_comparison(comp)
+    print(f"  wrote {path}")
+    return EXIT_OK if comp.optimal.success else EXIT_NOT_CONVERGED
+
+
+def _add_comparison_args(p, out_help):
+    _add_problem_args(p)
+    p.add_argument("--laws", metavar="A,B,...",
+                   help="comma-separated law names (default: every law that applies to the problem)")
+    p.add_argument("--solver", default="default", metavar="PRESET",
+                   help="solver preset of the optimum (default: %(default)s)")
+    p.add_argument("--out", default=".", metavar="DIR", help=out_help)
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--no-checks", action="store_true",
+                   help="skip the optimum's mesh-convergence and indirect cross-checks")
+    p.add_argument("--guess-law", metavar="LAW",
+                   help="start Ipopt from this law's closed-loop trajectory (default: the built-in guess)")
+
+
 def _add_problem_args(p):
     p.add_argument("problem", metavar="PROBLEM",
                    help="a built-in problem name (see 'ocp-chained list') or a path to a TOML file")
@@ -143,6 +214,18 @@ def build_parser():
     p.add_argument("--no-checks", action="store_true",
                    help="skip the mesh-convergence and indirect (TPBVP) cross-checks")
     p.set_defaults(func=cmd_solve)
+    p = sub.add_parser("compare", help="compare feedback laws with the optimum",
+                       description="Solve the optimum, simulate each law in closed loop from the same "
+                                   "initial state, and write comparison.json and comparison.npz (cost, "
+                                   "gap to the optimum, optimality residue, final error per law). Exit "
+                                   "status 3 (files still written) when the optimum did not converge.")
+    _add_comparison_args(p, "folder for comparison.json and comparison.npz (default: the current folder)")
+    p.set_defaults(func=cmd_compare)
+    p = sub.add_parser("report", help="write the optimality-comparison report (self-contained HTML)",
+                       description="Run the comparison and write report.html (self-contained, figures "
+                                   "embedded), comparison.json, comparison.npz and the figures as PNG.")
+    _add_comparison_args(p, "folder for the report files (default: the current folder)")
+    p.set_defaults(func=cmd_report)
     return parser
 
 

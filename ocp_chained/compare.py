@@ -55,6 +55,8 @@ class Comparison:
         The Riccati solution behind the residues.
     times : dict
         Wall-clock seconds of each stage.
+    guess_law : str or None
+        The law whose trajectory started Ipopt (``None``: the default guess).
     """
 
     problem: object
@@ -62,6 +64,7 @@ class Comparison:
     laws: dict
     riccati: object
     times: dict = field(default_factory=dict)
+    guess_law: str | None = None
 
     def summary(self):
         """The ``comparison.json`` content (ARCHITECTURE.md contract, extended)."""
@@ -72,7 +75,7 @@ class Comparison:
                         "iterations": int(opt.iterations), "mesh": dict(opt.mesh),
                         "build_time_s": float(opt.build_time), "solve_time_s": float(opt.solve_time),
                         "pmp": dict(opt.pmp), "convergence": opt.convergence,
-                        "indirect": opt.indirect},
+                        "indirect": opt.indirect, "guess": self.guess_law or "default"},
             "laws": {},
         }
         for name, res in self.laws.items():
@@ -105,7 +108,7 @@ def write_comparison(comp, out_dir):
 
 
 def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, progress=None,
-            checks=True, **solve_options):
+            checks=True, guess_law=None, **solve_options):
     """Compare feedback laws with the optimum on ``problem``.
 
     Parameters
@@ -123,6 +126,8 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
         Called with a one-line message at each stage.
     checks : bool
         Certify the optimum: mesh convergence and the indirect TPBVP cross-check.
+    guess_law : str, optional
+        Start Ipopt from this law's closed-loop trajectory instead of the default guess.
     **solve_options
         Passed to :func:`ocp_chained.solve_optimal`.
 
@@ -144,20 +149,27 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
         riccati = solve_riccati(problem)
     times["riccati_s"] = time.perf_counter() - t0
     built = [make_law(name, problem, **_shared(name, riccati)) for name in names]
-    say("optimum: direct collocation + Ipopt")
-    t0 = time.perf_counter()
-    optimal = solve_optimal(problem, solver=solver, convergence=checks, indirect=checks,
-                            **solve_options)
-    times["optimal_s"] = time.perf_counter() - t0
-    results = {}
+    if guess_law is not None and guess_law not in names:
+        raise ValueError(f"--guess-law: {guess_law!r} is not among the compared laws {names}")
+    runs = {}
     for law in built:
         say(f"law {law.name}: closed-loop simulation and residue")
         t0 = time.perf_counter()
         traj = Simulator(problem, law).run(n_points=n_points)
-        E = residue(problem, law, traj, riccati)
-        results[law.name] = LawResult(law, traj, E, law_metrics(traj, E, optimal.cost))
+        runs[law.name] = (law, traj, residue(problem, law, traj, riccati))
         times[f"{law.name}_s"] = time.perf_counter() - t0
-    return Comparison(problem, optimal, results, riccati, times)
+    guess = None
+    if guess_law is not None:
+        tr = runs[guess_law][1]
+        guess = (tr.t, tr.x, tr.u)
+    say("optimum: direct collocation + Ipopt" + (f" from the {guess_law} trajectory" if guess else ""))
+    t0 = time.perf_counter()
+    optimal = solve_optimal(problem, solver=solver, convergence=checks, indirect=checks, guess=guess,
+                            **solve_options)
+    times["optimal_s"] = time.perf_counter() - t0
+    results = {name: LawResult(law, traj, E, law_metrics(traj, E, optimal.cost))
+               for name, (law, traj, E) in runs.items()}
+    return Comparison(problem, optimal, results, riccati, times, guess_law)
 
 
 def _shared(name, riccati):

@@ -1,4 +1,8 @@
-"""Figures of the optimality-comparison report (matplotlib, Agg, deterministic PNG).
+"""Figures of the optimality-comparison report (matplotlib, deterministic PNG).
+
+Figures are made as ``matplotlib.figure.Figure`` objects rendered by the Agg canvas, not
+through pyplot, so building a report changes no global matplotlib state (backend, open
+figures) of the caller.
 
 Each figure is a :class:`Figure` with a key, a title, a caption saying what to look for,
 the seed figure it reproduces (if any) and the PNG bytes. PNGs carry no software or date
@@ -10,13 +14,11 @@ import io
 from dataclasses import dataclass
 
 import matplotlib
+import numpy as np
+from matplotlib.figure import Figure as _MplFigure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ..analysis import running_cost_history  # noqa: E402
-from .physical import physical_path  # noqa: E402
+from ..analysis import running_cost_history
+from .physical import physical_path
 
 DPI = 110
 OPT_STYLE = {"color": "black", "lw": 2.2, "alpha": 0.55, "label": "optimum"}
@@ -33,15 +35,19 @@ class Figure:
     png: bytes
 
 
+def _subplots(nrows=1, ncols=1, figsize=(9, 3.6), **kw):
+    fig = _MplFigure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, **kw)
+
+
 def _png(fig):
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
-    plt.close(fig)
     return buf.getvalue()
 
 
 def _colors(names):
-    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    cycle = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     return {name: cycle[i % len(cycle)] for i, name in enumerate(names)}
 
 
@@ -58,7 +64,7 @@ def errors_figure(comp, colors):
     n = p.nx
     cols = 2 if n > 3 else 1
     rows = int(np.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(9, 1.9 * rows + 0.6), sharex=True, squeeze=False)
+    fig, axes = _subplots(rows, cols, figsize=(9, 1.9 * rows + 0.6), sharex=True, squeeze=False)
     for i, ax in enumerate(axes.flat):
         if i >= n:
             ax.set_visible(False)
@@ -77,7 +83,7 @@ def errors_figure(comp, colors):
 
 def controls_figure(comp, colors):
     p, opt = comp.problem, comp.optimal
-    fig, axes = plt.subplots(p.nu, 1, figsize=(9, 2.2 * p.nu + 0.6), sharex=True, squeeze=False)
+    fig, axes = _subplots(p.nu, 1, figsize=(9, 2.2 * p.nu + 0.6), sharex=True, squeeze=False)
     for j, ax in enumerate(axes[:, 0]):
         _law_lines(ax, comp, lambda r, j=j: (r.trajectory.t, r.trajectory.u[:, j]), colors,
                    (opt.t, opt.u[:, j]))
@@ -91,7 +97,7 @@ def controls_figure(comp, colors):
 
 
 def residue_figure(comp, colors):
-    fig, ax = plt.subplots(figsize=(9, 3.6))
+    fig, ax = _subplots(figsize=(9, 3.6))
     for name, res in comp.laws.items():
         e2 = np.sum(res.residue ** 2, axis=1)
         ax.semilogy(res.trajectory.t, np.maximum(e2, 1e-30), color=colors[name], lw=1.2, label=name)
@@ -106,7 +112,7 @@ def residue_figure(comp, colors):
 
 def cost_figure(comp, colors):
     opt = comp.optimal
-    fig, ax = plt.subplots(figsize=(9, 3.6))
+    fig, ax = _subplots(figsize=(9, 3.6))
     _law_lines(ax, comp, lambda r: (r.trajectory.t, r.trajectory.running_cost), colors,
                (opt.t, running_cost_history(comp.problem, opt.t, opt.x, opt.u)))
     ax.set_xlabel("t")
@@ -122,7 +128,7 @@ def riccati_figure(comp):
     p, ric = comp.problem, comp.riccati
     t = np.linspace(p.t0, p.tf, 600)
     eig = np.linalg.eigvalsh(np.asarray(ric.P(t)).reshape(t.size, p.nx, p.nx))
-    fig, ax = plt.subplots(figsize=(9, 3.4))
+    fig, ax = _subplots(figsize=(9, 3.4))
     for k in range(eig.shape[1]):
         ax.semilogy(t, eig[:, k], lw=1.2, label=f"λ{k + 1}")
     ax.set_xlabel("t")
@@ -135,7 +141,7 @@ def riccati_figure(comp):
 
 
 def ucc_figure(ucc):
-    fig, ax = plt.subplots(figsize=(9, 3.4))
+    fig, ax = _subplots(figsize=(9, 3.4))
     ax.semilogy(ucc.t, ucc.lambda_min, lw=1.4, label="λ_min W_c(t, t+δ)")
     ax.semilogy(ucc.t, ucc.lambda_max, lw=1.0, ls="--", label="λ_max W_c(t, t+δ)")
     ax.set_xlabel("t")
@@ -148,7 +154,7 @@ def ucc_figure(ucc):
 
 def car_path_figure(comp, colors):
     p, opt = comp.problem, comp.optimal
-    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    fig, ax = _subplots(figsize=(7.5, 5.5))
     ref = p.reference_state(np.linspace(p.t0, p.tf, 800))
     ax.plot(ref[:, 0], ref[:, 1], color="black", lw=1.6, label="reference")
     xo = physical_path(p, opt.t, opt.x, p.reference_state(opt.t))
@@ -171,7 +177,7 @@ def ppr_snapshots_figure(comp, name):
     p = comp.problem
     tr = comp.laws[name].trajectory
     lbar = _ppr_lbar(p)
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig, ax = _subplots(figsize=(8, 5))
     qd = physical_path(p, tr.t, np.zeros_like(tr.x), tr.xd)
     ax.plot(qd[:, 0], qd[:, 1], color="black", lw=1.0, ls="--", label="reference joint path")
     ts = np.arange(tr.t[0], min(tr.t[-1], tr.t[0] + 8.0) + 1e-9, 0.25)
@@ -193,7 +199,7 @@ def ppr_snapshots_figure(comp, name):
 def ppr_coordinates_figure(comp, name, mechanical):
     p = comp.problem
     tr = comp.laws[name].trajectory
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5.4), sharex=True)
+    fig, (a1, a2) = _subplots(2, 1, figsize=(9, 5.4), sharex=True)
     styles = ("-", "--", "-.")
     if mechanical:
         q = physical_path(p, tr.t, tr.x, tr.xd)
@@ -220,7 +226,7 @@ def ppr_coordinates_figure(comp, name, mechanical):
 
 
 def observer_figure(comp, colors):
-    fig, ax = plt.subplots(figsize=(9, 3.4))
+    fig, ax = _subplots(figsize=(9, 3.4))
     for name, res in comp.laws.items():
         if res.law.observer is None:
             continue

@@ -61,6 +61,19 @@ def _vector(v):
     return "(" + ", ".join(_fmt(x, 5) for x in np.asarray(v).ravel()) + ")"
 
 
+def _is_timing(key):
+    """Wall-clock entries vary from run to run; they go on the marked timestamp line only."""
+    return key.endswith("time_s") or key.endswith("_time")
+
+
+def _timing_line(comp, timestamp):
+    o = comp.optimal
+    parts = [f"Generated {timestamp}", f"optimum built in {o.build_time:.3f} s and solved in "
+             f"{o.solve_time:.3f} s"]
+    parts += [f"{k.removesuffix('_s')} {v:.2f} s" for k, v in comp.times.items()]
+    return " · ".join(parts)
+
+
 def problem_section(comp):
     p = comp.problem
     rows = [("name", html.escape(p.name)), ("model", html.escape(p.model.kind)),
@@ -90,13 +103,12 @@ def optimum_section(comp):
     status_cls = "ok" if o.status == "optimal" else "bad"
     rows = [("status", f'<span class="{status_cls}">{html.escape(o.status)}</span>'),
             ("optimal cost J*", _fmt(o.cost, 10)), ("Ipopt iterations", str(o.iterations)),
-            ("mesh", html.escape(", ".join(f"{k} = {v}" for k, v in o.mesh.items()))),
-            ("build / solve time", f"{_fmt(o.build_time, 3)} s / {_fmt(o.solve_time, 3)} s")]
+            ("mesh", html.escape(", ".join(f"{k} = {v}" for k, v in o.mesh.items())))]
     rows += [(f"PMP {k.replace('_', ' ')}", _fmt(v)) for k, v in o.pmp.items()]
     for label, data in (("mesh convergence", o.convergence), ("indirect cross-check", o.indirect)):
         if data:
             rows += [(f"{label}: {k.replace('_', ' ')}", _fmt(v)) for k, v in data.items()
-                     if isinstance(v, (int, float, str, bool)) or v is None]
+                     if (isinstance(v, (int, float, str, bool)) or v is None) and not _is_timing(k)]
     text = ("The reference optimum is the direct-collocation solution of the problem, solved by "
             "Ipopt with exact derivatives. Its certificate: the costates recovered from the "
             "collocation multipliers satisfy Pontryagin's conditions to the residuals below; the "
@@ -194,7 +206,7 @@ def render(comp, figures, gap_times, ucc, timestamp):
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\"><title>{html.escape(title)}</title>"
             f"<style>{CSS}</style></head><body>\n<h1>{html.escape(title)}</h1>\n"
-            f'<p class="timestamp" data-timestamp="1">Generated {html.escape(timestamp)}</p>\n'
+            f'<p class="timestamp" data-timestamp="1">{html.escape(_timing_line(comp, timestamp))}</p>\n'
             + summary_section(comp, gap_times) + "\n" + problem_section(comp) + "\n"
             + optimum_section(comp) + "\n" + laws_section(comp) + "\n" + analysis_section(comp, ucc) + "\n"
             + figures_section(figures) + "\n"
