@@ -17,16 +17,12 @@ from ocp_chained.laws.backstepping import backstepping, virtual_controls
 from ocp_chained.models.second_order import (check_configuration, ppr_lbar,
                                              ppr_mechanical_reference, ppr_reference)
 from ocp_chained.simulate import Simulator
+from helpers import record
 
 RTOL, ATOL = 1e-12, 1e-14
 DT = 0.005  # output grid for crossing times and peaks
 SQ2 = math.sqrt(2.0)
 
-
-def record(record_property, name, value):
-    """Report a measured figure (shown with ``pytest -s`` / ``-rP``, kept in junit XML)."""
-    print(f"[measured] {name} = {value:.6g}")
-    record_property(name, value)
 
 
 def grid(tf):

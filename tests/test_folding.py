@@ -14,13 +14,10 @@ from scipy.integrate import solve_ivp
 
 from ocp_chained.folding import example1, example2, example3, example4, fold_time
 from ocp_chained.gramians import Antiderivative, ChainedNominal, LTVSystem, gramian, ucc_report
+from helpers import record
 
 RNG = np.random.default_rng(11)
 
-
-def record(record_property, name, value):
-    print(f"[measured] {name} = {value!r}")
-    record_property(name, value)
 
 
 def values(fn, x):

@@ -11,15 +11,12 @@ from ocp_chained import load_problem, ucc_report
 from ocp_chained.gramians import (Antiderivative, ChainedNominal, LTVSystem, TimeMatrix, gramian,
                                   nominal_system, uco_report)
 from ocp_chained.models.chained import exp_shift
+from helpers import record
 
 A0 = 0.3183
 PERIOD = 20 * math.pi
 RNG = np.random.default_rng(7)
 
-
-def record(record_property, name, value):
-    print(f"[measured] {name} = {value!r}")
-    record_property(name, value)
 
 
 def car_u1d():

@@ -10,18 +10,11 @@ import ocp_chained.models as models
 from ocp_chained.models import get_model
 from ocp_chained.models.second_order import (check_configuration, ppr_lbar,
                                              ppr_mechanical_reference, ppr_reference)
+from helpers import dm, record
 
 N_POINTS = 60
 
 
-def record(record_property, name, value):
-    """Report a measured residual (shown with ``pytest -s`` / ``-rP``, kept in junit XML)."""
-    print(f"[measured] {name} = {value:.3e}")
-    record_property(name, value)
-
-
-def dm(x):
-    return np.asarray(ca.DM(x).full(), dtype=float).ravel()
 
 
 def random_ppr_params(rng):

@@ -5,14 +5,12 @@ import re
 import subprocess
 import sys
 from html.parser import HTMLParser
-from pathlib import Path
 
 import pytest
 
 import ocp_chained as oc
 
-sys.path.insert(0, str(Path(__file__).parent))
-import browser  # noqa: E402
+import browser
 
 SECTIONS = ["summary", "problem", "optimum", "laws", "analysis", "figures", "notes"]
 

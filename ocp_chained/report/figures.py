@@ -46,6 +46,18 @@ def _png(fig):
     return buf.getvalue()
 
 
+def _finish(fig, ax, xlabel, ylabel, title, log=False, ncol=1):
+    """Labels, grid, legend and layout of a one-axis figure; returns its PNG."""
+    ax.set_xlabel(xlabel)
+    if ylabel:
+        ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3, which="both" if log else "major")
+    ax.legend(fontsize=8, ncol=ncol)
+    ax.set_title(title)
+    fig.tight_layout()
+    return _png(fig)
+
+
 def _colors(names):
     cycle = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     return {name: cycle[i % len(cycle)] for i, name in enumerate(names)}
@@ -101,13 +113,7 @@ def residue_figure(comp, colors):
     for name, res in comp.laws.items():
         e2 = np.sum(res.residue ** 2, axis=1)
         ax.semilogy(res.trajectory.t, np.maximum(e2, 1e-30), color=colors[name], lw=1.2, label=name)
-    ax.set_xlabel("t")
-    ax.set_ylabel("||E(t)||²")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    ax.set_title("Optimality residue with λ = P(t) x")
-    fig.tight_layout()
-    return _png(fig)
+    return _finish(fig, ax, "t", "||E(t)||²", "Optimality residue with λ = P(t) x", log=True)
 
 
 def cost_figure(comp, colors):
@@ -115,13 +121,7 @@ def cost_figure(comp, colors):
     fig, ax = _subplots(figsize=(9, 3.6))
     _law_lines(ax, comp, lambda r: (r.trajectory.t, r.trajectory.running_cost), colors,
                (opt.t, running_cost_history(comp.problem, opt.t, opt.x, opt.u)))
-    ax.set_xlabel("t")
-    ax.set_ylabel("½∫₀ᵗ (x'Qx + u'Ru)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("Accumulated running cost")
-    fig.tight_layout()
-    return _png(fig)
+    return _finish(fig, ax, "t", "½∫₀ᵗ (x'Qx + u'Ru)", "Accumulated running cost")
 
 
 def riccati_figure(comp):
@@ -131,25 +131,15 @@ def riccati_figure(comp):
     fig, ax = _subplots(figsize=(9, 3.4))
     for k in range(eig.shape[1]):
         ax.semilogy(t, eig[:, k], lw=1.2, label=f"λ{k + 1}")
-    ax.set_xlabel("t")
-    ax.set_ylabel("eigenvalues of P(t)")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8, ncol=p.nx)
-    ax.set_title("Riccati solution of the nominal linear error system")
-    fig.tight_layout()
-    return _png(fig)
+    return _finish(fig, ax, "t", "eigenvalues of P(t)",
+                   "Riccati solution of the nominal linear error system", log=True, ncol=p.nx)
 
 
 def ucc_figure(ucc):
     fig, ax = _subplots(figsize=(9, 3.4))
     ax.semilogy(ucc.t, ucc.lambda_min, lw=1.4, label="λ_min W_c(t, t+δ)")
     ax.semilogy(ucc.t, ucc.lambda_max, lw=1.0, ls="--", label="λ_max W_c(t, t+δ)")
-    ax.set_xlabel("t")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    ax.set_title(f"Controllability Gramian over windows δ = {ucc.window:g} ({ucc.verdict})")
-    fig.tight_layout()
-    return _png(fig)
+    return _finish(fig, ax, "t", None, f"Controllability Gramian over windows δ = {ucc.window:g} ({ucc.verdict})", log=True)
 
 
 def car_path_figure(comp, colors):
@@ -163,14 +153,8 @@ def car_path_figure(comp, colors):
         tr = res.trajectory
         xp = physical_path(p, tr.t, tr.x, tr.xd)
         ax.plot(xp[:, 0], xp[:, 1], color=colors[name], lw=1.1, label=name)
-    ax.set_xlabel("x_c")
-    ax.set_ylabel("y_c")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("Guide-point path in the plane")
-    fig.tight_layout()
-    return _png(fig)
+    return _finish(fig, ax, "x_c", "y_c", "Guide-point path in the plane")
 
 
 def ppr_snapshots_figure(comp, name):
@@ -187,13 +171,7 @@ def ppr_snapshots_figure(comp, name):
         ax.plot([rx, rx + lbar * np.cos(th)], [ry, ry + lbar * np.sin(th)], color="tab:blue", lw=1)
         ax.plot(rx, ry, "o", mfc="none", color="tab:blue", ms=4)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f"{name}: third joint (circle) and link 3, every 0.25 s on [0, 8] s")
-    fig.tight_layout()
-    return _png(fig)
+    return _finish(fig, ax, "x", "y", f"{name}: third joint (circle) and link 3, every 0.25 s on [0, 8] s")
 
 
 def ppr_coordinates_figure(comp, name, mechanical):
@@ -233,13 +211,7 @@ def observer_figure(comp, colors):
         tr = res.trajectory
         err = np.linalg.norm(tr.x[:, 1:] - tr.xhat, axis=1)
         ax.semilogy(tr.t, np.maximum(err, 1e-30), color=colors[name], lw=1.2, label=name)
-    ax.set_xlabel("t")
-    ax.set_ylabel("||z - ẑ||")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    ax.set_title("Observer estimation error")
-    fig.tight_layout()
-    return _png(fig)
+    return _finish(fig, ax, "t", "||z - ẑ||", "Observer estimation error", log=True)
 
 
 def _ppr_lbar(problem):
