@@ -22,7 +22,7 @@ import numpy as np
 from scipy.integrate import cumulative_trapezoid, trapezoid
 
 __all__ = ["LawMetrics", "residue_function", "residue", "law_metrics", "convergence_rate",
-           "running_cost_history", "gap_time"]
+           "running_cost_history", "cost_split", "gap_time"]
 
 
 def residue_function(problem, law=None):
@@ -146,9 +146,19 @@ def law_metrics(traj, E, optimal_cost=None):
 
 def running_cost_history(problem, t, x, u):
     """``1/2 ∫_{t0}^{t} (x'Qx + u'Ru)`` on the grid ``t`` (cumulative trapezoid)."""
+    state, control = cost_split(problem, t, x, u, cumulative=True)
+    return state + control
+
+
+def cost_split(problem, t, x, u, cumulative=False):
+    """The running cost's state part ``1/2 ∫ x'Qx`` and control part ``1/2 ∫ u'Ru`` (trapezoid).
+
+    With ``cumulative=True`` both are arrays over ``t``; otherwise their final values.
+    """
     x, u = np.asarray(x), np.asarray(u)
-    L = 0.5 * (np.einsum("ki,ij,kj->k", x, problem.Q, x) + np.einsum("ki,ij,kj->k", u, problem.R, u))
-    return cumulative_trapezoid(L, t, initial=0.0)
+    parts = [cumulative_trapezoid(0.5 * np.einsum("ki,ij,kj->k", a, W, a), t, initial=0.0)
+             for a, W in ((x, problem.Q), (u, problem.R))]
+    return tuple(parts) if cumulative else (float(parts[0][-1]), float(parts[1][-1]))
 
 
 def gap_time(t, running_cost, t_opt, running_cost_opt, fraction=0.9):

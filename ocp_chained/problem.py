@@ -23,8 +23,7 @@ import casadi as ca
 import numpy as np
 
 from . import expressions
-from .models import get_model, model_kinds
-from .models import _REGISTRY as _MODEL_FACTORIES
+from .models import get_model, model_factory, model_kinds
 from .reference import Reference
 from .resources import builtin_names, builtin_path
 
@@ -187,10 +186,9 @@ def _factory_params(kind, params, field):
     """Check ``params`` against the model factory's signature."""
     if not isinstance(params, dict):
         raise ProblemError(field, f"expected a table of parameters, got {params!r}")
-    sig = inspect.signature(_MODEL_FACTORIES[kind])
-    allowed = [p for p in sig.parameters if kind != "custom" or p == "params"]
-    if kind == "custom":
+    if kind == "custom":  # named constants of the dynamics, checked by the custom factory
         return params
+    allowed = list(inspect.signature(model_factory(kind)).parameters)
     for key in params:
         if key not in allowed:
             raise ProblemError(f"{field}.{key}", f"unknown parameter of model {kind!r}; "

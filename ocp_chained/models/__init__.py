@@ -22,6 +22,13 @@ def model_kinds():
     return sorted(_REGISTRY)
 
 
+def model_factory(kind):
+    """The factory registered under ``kind`` (ValueError listing the known kinds otherwise)."""
+    if kind not in _REGISTRY:
+        raise ValueError(f"model.kind: unknown model {kind!r}; expected one of {model_kinds()}")
+    return _REGISTRY[kind]
+
+
 def get_model(kind, **params) -> Model:
     """Build the model ``kind`` with the given parameters.
 
@@ -30,13 +37,11 @@ def get_model(kind, **params) -> Model:
     ValueError
         For an unknown kind (the message lists the known ones) or bad parameters.
     """
-    if kind not in _REGISTRY:
-        raise ValueError(f"model.kind: unknown model {kind!r}; expected one of {model_kinds()}")
-    return _REGISTRY[kind](**params)
+    return model_factory(kind)(**params)
 
 
 # Importing the families fills the registry.
 from . import chained, custom, second_order, vehicles  # noqa: E402,F401
 
 __all__ = ["Model", "Transform", "build_model", "conventional_error_system", "get_model",
-           "model_kinds", "register"]
+           "model_factory", "model_kinds", "register"]

@@ -138,23 +138,33 @@ def laws_section(comp):
 
 def summary_section(comp, gap_times):
     """Plain-language reading of the numbers: how far each law is from the optimum, and why."""
-    o = comp.optimal
-    parts = [f"The optimum costs J* = {_fmt(o.cost, 8)} (status {html.escape(o.status)})."]
+    from ..analysis import cost_split
+    p, o = comp.problem, comp.optimal
+    ox, ou = cost_split(p, o.t, o.x, o.u)
+    parts = [f"The optimum costs J* = {_fmt(o.cost, 8)} (status {html.escape(o.status)}): "
+             f"{_fmt(ox, 4)} from the tracking error and {_fmt(ou, 4)} from the control effort."]
     ranked = sorted(comp.laws.items(), key=lambda kv: kv[1].metrics.cost)
     for name, res in ranked:
-        m = res.metrics
-        t90 = gap_times.get(name)
+        m, tr = res.metrics, res.trajectory
+        lx, lu = cost_split(p, tr.t, tr.x, tr.u)
+        extra = (lx - ox) + (lu - ou)
         why = ""
-        if t90 is not None:
-            why = (f" 90 % of its extra cost is incurred by t = {_fmt(t90, 3)}, "
-                   + ("so the gap comes from the transient." if t90 < 0.35 * (comp.problem.tf - comp.problem.t0)
-                      + comp.problem.t0 else "so the gap builds up over the whole horizon."))
+        if extra > 0:
+            why = (f" Against the optimum, its tracking-error part changes by {lx - ox:+.4g} and its "
+                   f"control-effort part by {lu - ou:+.4g}")
+            t90 = gap_times.get(name)
+            if t90 is not None:
+                early = t90 < p.t0 + 0.35 * (p.tf - p.t0)
+                why += (f"; 90 % of it is incurred by t = {_fmt(t90, 3)}, "
+                        + ("so the gap comes from the transient." if early
+                           else "so it builds up over the whole horizon."))
+            else:
+                why += "."
         parts.append(f"<b>{html.escape(name)}</b> ({html.escape(res.law.title)}) costs {_fmt(m.cost, 6)}, "
                      f"{100 * m.gap:.2f} % above the optimum; ∫‖E‖² = {_fmt(m.residue_l2, 4)}.{why}")
-    names = [n for n, _ in ranked]
-    if len(names) > 1:
+    if len(ranked) > 1:
         lo = min(comp.laws.items(), key=lambda kv: kv[1].metrics.residue_l2)[0]
-        cheap = names[0]
+        cheap = ranked[0][0]
         if lo != cheap:
             parts.append(f"The smallest residue ({html.escape(lo)}) does not give the smallest cost "
                          f"({html.escape(cheap)}): minimising the residue pointwise in time is not the "
