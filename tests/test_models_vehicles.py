@@ -9,6 +9,7 @@ from scipy.integrate import solve_ivp
 
 import ocp_chained.models as models
 from ocp_chained.models import get_model
+from ocp_chained.models.vehicles import unicycle_seed002_transform
 from helpers import dm, record
 
 N_POINTS = 60
@@ -16,10 +17,10 @@ N_POINTS = 60
 
 
 
-def transform_residual(model, target):
+def transform_residual(model, target, tr=None):
     """``(t, xp, u) -> (r, s)`` with ``r = J_T(xp) f(xp, input_inv(xp, u)) - f_target(T(xp), u)``
     and ``s = |J_T| |f| + |f_target|``, the size of the terms that cancel in ``r``."""
-    tr = model.transform
+    tr = tr or model.transform
     xp = ca.SX.sym("xp", model.nx)
     u = ca.SX.sym("u", target.nu)
     t = ca.SX.sym("t")
@@ -148,7 +149,7 @@ def test_car_simulation_matches_chained(record_property):
 def test_unicycle_shapes_and_dynamics():
     uni = get_model("unicycle", p1=1.3, p2=0.7)
     assert uni.states == ("x", "y", "theta") and uni.inputs == ("v", "omega")
-    assert uni.transform.target == "unicycle_chained"
+    assert uni.transform.target == "chained"
     x = np.array([0.4, -0.2, 1.1])
     np.testing.assert_allclose(dm(uni.f(0, x, [2.0, -0.5])),
                                [1.3 * 2 * math.cos(1.1), 1.3 * 2 * math.sin(1.1), -0.35],
@@ -169,15 +170,19 @@ def test_unicycle_param_validation(kind, bad):
         get_model(kind, **bad)
 
 
-def test_unicycle_transform_into_unicycle_chained(record_property):
+@pytest.mark.parametrize("target", ["chained", "unicycle_chained"])
+def test_unicycle_transforms(record_property, target):
+    """Into the 3-state chained form (model's transform) and seed 002's chained-like form."""
     rng = np.random.default_rng(21)
     worst = e_state = e_input = 0.0
     for _ in range(8):
         p1, p2 = rng.uniform(0.3, 3.0, 2)
         uni = get_model("unicycle", p1=p1, p2=p2)
-        tgt = get_model(uni.transform.target, p1=p1, p2=p2)
-        res = transform_residual(uni, tgt)
-        tr = uni.transform
+        if target == "chained":
+            tr, tgt = uni.transform, get_model("chained", n=3)
+        else:
+            tr, tgt = unicycle_seed002_transform(p1, p2), get_model(target, p1=p1, p2=p2)
+        res = transform_residual(uni, tgt, tr)
         for _ in range(N_POINTS):
             xp = np.r_[rng.uniform(-5, 5, 2), rng.uniform(-4, 4)]
             u = rng.uniform(-3, 3, 2)
@@ -188,11 +193,11 @@ def test_unicycle_transform_into_unicycle_chained(record_property):
     record(record_property, "unicycle_state_inv_o_state", e_state)
     assert worst <= 1e-12
     assert e_state <= 1e-12
-    assert e_input == 0.0
+    assert e_input <= 1e-12
 
 
 def test_unicycle_map_formula():
-    tr = get_model("unicycle").transform
+    tr = unicycle_seed002_transform()
     x, y, th = 0.7, -1.1, 0.4
     np.testing.assert_allclose(
         dm(tr.state([x, y, th])),

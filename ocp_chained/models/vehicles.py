@@ -37,7 +37,7 @@ import casadi as ca
 from . import register
 from .base import Transform, build_model
 
-__all__ = ["car_like", "unicycle", "unicycle_chained"]
+__all__ = ["car_like", "unicycle", "unicycle_chained", "unicycle_seed002_transform"]
 
 
 def _positive(name, value):
@@ -147,11 +147,11 @@ def unicycle(p1=1.0, p2=1.0):
     Model
         ``kind="unicycle"``, states ``(x, y, theta)``, inputs ``(v, omega)``, dynamics
         ``x' = p1 v cos(theta)``, ``y' = p1 v sin(theta)``, ``theta' = p2 omega``, output the
-        full state. ``transform`` (target ``"unicycle_chained"``) is the paper's map
-        ``x0 = theta``, ``x1 = x sin(theta) - y cos(theta)``,
-        ``x2 = x cos(theta) + y sin(theta)``, ``(u0, u) = (omega, v)``; it is global (no
-        singularity), with inverse ``x = x1 sin(x0) + x2 cos(x0)``,
-        ``y = -x1 cos(x0) + x2 sin(x0)``, ``theta = x0``.
+        full state. ``transform`` (target the 3-state ``"chained"`` form) uses seed 002's
+        coordinates ``x1 = theta``, ``x2 = x sin(theta) - y cos(theta)``,
+        ``x3 = x cos(theta) + y sin(theta)`` and the inputs ``u1 = p2 omega``,
+        ``u2 = p1 v - p2 omega x2``; it is global (no singularity), with inverse
+        ``x = x2 sin(x1) + x3 cos(x1)``, ``y = -x2 cos(x1) + x3 sin(x1)``, ``theta = x1``.
 
     Raises
     ------
@@ -160,31 +160,51 @@ def unicycle(p1=1.0, p2=1.0):
 
     Notes
     -----
-    The target is the chained-*like* system ``x0' = p2 u0, x1' = p2 x2 u0,
-    x2' = p1 u - p2 x1 u0`` (see :func:`unicycle_chained`), not the chained form ``"chained"``:
-    seed 002's coordinates leave the skew term ``-p2 x1 u0`` in the last equation. The
-    controller of spec ``switching_scaling.md`` §10.2 is designed for exactly that system.
+    Keeping the physical inputs instead, ``(u0, u) = (omega, v)``, gives seed 002's
+    chained-*like* system ``x0' = p2 u0, x1' = p2 x2 u0, x2' = p1 u - p2 x1 u0``
+    (:func:`unicycle_chained`, map :func:`unicycle_seed002_transform`), for which the
+    controller of spec ``switching_scaling.md`` §10.2 is designed.
     """
     a = _positive("p1", p1)
     b = _positive("p2", p2)
-
     t = ca.SX.sym("t")
     xp = ca.SX.sym("x", 3)
     w = ca.SX.sym("w", 2)
     th = xp[2]
     xdot = ca.vertcat(a * w[0] * ca.cos(th), a * w[0] * ca.sin(th), b * w[1])
+    xc, z, xp_of_xc = _unicycle_coordinates(xp)
+    u = ca.SX.sym("u", 2)
+    # chained inputs: u1 = p2 omega (= x1'), u2 = p1 v - p2 omega x2 (= x3')
+    u_of_w = ca.vertcat(b * w[1], a * w[0] - b * w[1] * xc[1])
+    w_of_u = ca.vertcat((u[1] + u[0] * xc[1]) / a, u[0] / b)
+    tr = _transform("chained", xp, xc, z, xp_of_xc, w, u_of_w, u, w_of_u)
+    return build_model("unicycle", ("x", "y", "theta"), ("v", "omega"),
+                       {"p1": a, "p2": b}, t, xp, w, xdot, transform=tr)
 
+
+def _unicycle_coordinates(xp):
+    """Seed 002's coordinates ``(theta, x sin - y cos, x cos + y sin)`` and their inverse."""
+    th = xp[2]
     c, s = ca.cos(th), ca.sin(th)
     xc = ca.vertcat(th, xp[0] * s - xp[1] * c, xp[0] * c + xp[1] * s)
     z = ca.SX.sym("xc", 3)
     cz, sz = ca.cos(z[0]), ca.sin(z[0])
-    xp_of_xc = ca.vertcat(z[1] * sz + z[2] * cz, -z[1] * cz + z[2] * sz, z[0])
+    return xc, z, ca.vertcat(z[1] * sz + z[2] * cz, -z[1] * cz + z[2] * sz, z[0])
+
+
+def unicycle_seed002_transform(p1=1.0, p2=1.0):
+    """The map of the unicycle into seed 002's chained-like form :func:`unicycle_chained`.
+
+    Same coordinates as ``unicycle(p1, p2).transform``; inputs ``(u0, u) = (omega, v)``
+    unchanged, which leaves the skew term ``-p2 x1 u0`` in the model (seed 002 §10.1).
+    """
+    _positive("p1", p1), _positive("p2", p2)
+    xp = ca.SX.sym("x", 3)
+    w = ca.SX.sym("w", 2)
     u = ca.SX.sym("u", 2)
-    # chained-like inputs (u0, u) = (omega, v); physical inputs (v, omega)
-    tr = _transform("unicycle_chained", xp, xc, z, xp_of_xc,
-                    w, ca.vertcat(w[1], w[0]), u, ca.vertcat(u[1], u[0]))
-    return build_model("unicycle", ("x", "y", "theta"), ("v", "omega"),
-                       {"p1": a, "p2": b}, t, xp, w, xdot, transform=tr)
+    xc, z, xp_of_xc = _unicycle_coordinates(xp)
+    return _transform("unicycle_chained", xp, xc, z, xp_of_xc,
+                      w, ca.vertcat(w[1], w[0]), u, ca.vertcat(u[1], u[0]))
 
 
 @register("unicycle_chained")
