@@ -77,6 +77,9 @@ class Reference:
     def xd(self, t):
         """Reference state at the times ``t`` (``t >= t0``): array ``(len(t), nx)``."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
+        if t.size == 1 and self._chunks and self.t0 < t[0] <= self.t0 + len(self._chunks) * self.chunk:
+            k = min(int((t[0] - self.t0) // self.chunk), len(self._chunks) - 1)
+            return self._chunks[k](t[0]).reshape(1, -1)  # the integrators' hot path
         if t.size and t.min() < self.t0 - 1e-12:
             raise ValueError(f"reference state requested at t = {t.min():g} before t0 = {self.t0:g}")
         out = np.tile(self.x0, (t.size, 1))

@@ -362,9 +362,9 @@ def solve_riccati(problem, *, horizon="infinite", period=None, horizon_factor=3.
         ``A2 = u1d A*``, ``B2``, ``Q2 = Q[1:, 1:]`` (``q2 C2' C2`` in the paper), ``r2``.
         ``"jacobian"``: ``A(t), B(t)`` of the linearised ``problem.dynamics`` at
         ``x = 0, u = 0`` along the reference, weights ``Q, R``.
-    method, rtol, atol
+    method, rtol, atol : optional
         Integrator (see :func:`solve_dre`).
-    tol, max_periods
+    tol, max_periods : optional
         Periodic iteration (see :func:`solve_periodic_dre`).
 
     Returns

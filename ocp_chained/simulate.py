@@ -201,5 +201,25 @@ class Simulator:
 
 def simulate(problem, law, coordinates="model", t=None, n_points=2001, x0=None, rtol=1e-10,
              atol=1e-12):
-    """Simulate ``problem`` in closed loop with ``law`` (see :class:`Simulator`)."""
+    """Simulate ``problem`` in closed loop with ``law``.
+
+    Parameters
+    ----------
+    problem : Problem
+    law : FeedbackLaw
+    coordinates : {"model", "physical"}
+        See :class:`Simulator`.
+    t : array_like, optional
+        Output grid from ``problem.t0`` (default: ``n_points`` uniform points to ``tf``).
+    n_points : int
+        Size of the default grid.
+    x0 : array_like, optional
+        Initial problem state (default ``problem.x0``).
+    rtol, atol : float
+        CVODES tolerances.
+
+    Returns
+    -------
+    Trajectory
+    """
     return Simulator(problem, law, coordinates, rtol, atol).run(x0=x0, t=t, n_points=n_points)

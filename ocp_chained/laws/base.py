@@ -109,6 +109,18 @@ def law_factory(name):
 def make_law(name, problem, **params):
     """Build the law ``name`` for ``problem``.
 
+    Parameters
+    ----------
+    name : str
+        A registered law (:func:`law_names`).
+    problem : Problem
+    **params
+        The law's own parameters (see its factory).
+
+    Returns
+    -------
+    FeedbackLaw
+
     Raises
     ------
     ValueError
