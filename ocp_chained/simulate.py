@@ -9,7 +9,7 @@ one-call convenience.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -57,7 +57,6 @@ class Trajectory:
     xp: np.ndarray | None = None
     coordinates: str = "model"
     status: str = "ok"
-    extras: dict = field(default_factory=dict)
 
 
 class Simulator:

@@ -7,7 +7,7 @@ import pytest
 import ocp_chained as oc
 from ocp_chained import laws
 from ocp_chained.simulate import Simulator, simulate
-from ocp_chained.analysis import law_metrics, residue
+from ocp_chained.analysis import residue
 from ocp_chained.laws import near_optimal
 from ocp_chained.laws.backstepping import backstepping
 from ocp_chained.models import get_model

@@ -1,6 +1,5 @@
 """The ocp-chained CLI: list, show, --version, --help, and one-line errors with exit 2."""
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path

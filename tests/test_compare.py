@@ -1,6 +1,5 @@
 """oc.compare and `ocp-chained compare`: the optimum and each law on the same problem (issues 5, 6)."""
 import json
-import math
 import subprocess
 import sys
 

@@ -6,7 +6,6 @@ against data that does not come from ``ocp_chained.riccati``.
 """
 import math
 
-import casadi as ca
 import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp

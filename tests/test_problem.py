@@ -56,7 +56,7 @@ def test_ppr_error_dynamics_eq4():
     t = 0.7
     x, u = rng.normal(size=6), rng.normal(size=2)
     xd = p.reference_state([t])[0]
-    u1d, u2d = -math.sin(t), -math.cos(t)
+    u1d = -math.sin(t)  # (34) with r1 = a = 1
     x2 = x[2] + xd[2]
     expect = [x[1], u[0], x[3], u[1], x[5], x[2] * u1d + x2 * u[0]]
     assert np.allclose(np.array(p.dynamics(t, x, u, xd)).ravel(), expect, atol=1e-14)
