@@ -155,7 +155,7 @@ def summary_section(comp, gap_times):
             t90 = gap_times.get(name)
             if t90 is not None:
                 early = t90 < p.t0 + 0.35 * (p.tf - p.t0)
-                why += (f"; 90 % of it is incurred by t = {_fmt(t90, 3)}, "
+                why += (f"; 90 % of the extra cost is incurred by t = {_fmt(t90, 3)}, "
                         + ("so the gap comes from the transient." if early
                            else "so it builds up over the whole horizon."))
             else:
