@@ -9,9 +9,16 @@ import argparse
 import json
 import sys
 import time
+import tomllib
 
 from . import __version__
+from .compare import compare, write_comparison
+from .io import write_solution
+from .laws import law_names
+from .optimal import solve_optimal
+from .presets import load_preset
 from .problem import load_problem
+from .report import report
 from .resources import builtin_names, builtin_path
 
 EXIT_OK, EXIT_USAGE, EXIT_NOT_CONVERGED = 0, 2, 3
@@ -42,7 +49,6 @@ def parse_sets(items):
 
 
 def _description(kind, name):
-    import tomllib
     try:
         return tomllib.loads(builtin_path(kind, name).read_text()).get("description", "")
     except (OSError, tomllib.TOMLDecodeError):
@@ -50,7 +56,6 @@ def _description(kind, name):
 
 
 def cmd_list(args):
-    from .laws import law_names
     rows = [("problem", n, _description("problems", n)) for n in builtin_names("problems")]
     rows += [("law", n, doc) for n, doc in law_names().items()]
     rows += [("preset", n, _description("solvers", n)) for n in builtin_names("solvers")]
@@ -95,9 +100,6 @@ def _print_summary(sol):
 
 
 def cmd_solve(args):
-    from .io import write_solution
-    from .optimal import solve_optimal
-    from .presets import load_preset
     problem = load_problem(args.problem, parse_sets(args.set))
     preset = load_preset(args.solver)
     checks = not args.no_checks
@@ -125,7 +127,6 @@ def _law_list(text):
 
 
 def _comparison(args):
-    from .compare import compare
     problem = load_problem(args.problem, parse_sets(args.set))
     comp = compare(problem, laws=_law_list(args.laws), solver=args.solver,
                    progress=_progress(args.quiet), checks=not args.no_checks,
@@ -148,7 +149,6 @@ def _print_comparison(comp):
 
 
 def cmd_compare(args):
-    from .compare import write_comparison
     comp = _comparison(args)
     paths = write_comparison(comp, args.out)
     _print_comparison(comp)
@@ -157,7 +157,6 @@ def cmd_compare(args):
 
 
 def cmd_report(args):
-    from .report import report
     comp = _comparison(args)
     path = report(comp, args.out, progress=_progress(args.quiet))
     _print_comparison(comp)

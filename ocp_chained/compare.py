@@ -11,12 +11,15 @@ from __future__ import annotations
 import inspect
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from .analysis import LawMetrics, law_metrics, residue
 from .io import atomic_write_json, atomic_write_npz
 from .laws import applicable_laws, law_factory, make_law
+from .optimal import solve_optimal
+from .riccati import solve_riccati
 from .simulate import Simulator, Trajectory
 
 __all__ = ["Comparison", "LawResult", "compare", "write_comparison"]
@@ -100,7 +103,6 @@ class Comparison:
 
 def write_comparison(comp, out_dir):
     """Write ``comparison.json`` and ``comparison.npz`` into ``out_dir`` (atomically)."""
-    from pathlib import Path
     out = Path(out_dir)
     atomic_write_json(out / "comparison.json", comp.summary())
     atomic_write_npz(out / "comparison.npz", **comp.arrays())
@@ -135,8 +137,6 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
     -------
     Comparison
     """
-    from .optimal import solve_optimal
-    from .riccati import solve_riccati
 
     say = progress or (lambda msg: None)
     names = list(applicable_laws(problem) if laws is None else laws)

@@ -425,7 +425,7 @@ class Problem:
     @property
     def uses_reference_state(self):
         """Whether the dynamics depend on the reference state ``xd`` (not just on ``ud(t)``)."""
-        return self.nxd > 0 and ca.depends_on(self._fsym, self._xdsym)
+        return self._uses_xd
 
     def _build_dynamics(self):
         t = ca.SX.sym("t")
@@ -436,7 +436,7 @@ class Problem:
             rhs = self.model.f(t, x, u)
         else:
             rhs = self.model.error_system(self.error)(t, x, u, xd, self.reference.ud_sx(t))
-        self._fsym, self._xdsym = rhs, xd
+        self._uses_xd = self.nxd > 0 and bool(ca.depends_on(rhs, xd))
         return ca.Function("f", [t, x, u, xd], [rhs], ["t", "x", "u", "xd"], ["xdot"])
 
     def running_cost(self, x, u):

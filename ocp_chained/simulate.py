@@ -188,13 +188,7 @@ class Simulator:
     def _plant_initial(self, x0, xd0):
         """Physical state mapping to the error ``x0``: invert the error, then the transform."""
         p = self.problem
-        xc = x0
-        if p.is_tracking:
-            if p.error == "group":  # x = x_d * x_e (seed 001 §1.4)
-                from .models.chained import chains_of, group_product
-                xc = np.array(ca.evalf(group_product(ca.DM(xd0), ca.DM(x0), chains_of(p.model)))).ravel()
-            else:
-                xc = x0 + xd0
+        xc = np.array(p.model.error_inverse(p.error)(x0, xd0)).ravel() if p.is_tracking else x0
         return np.array(p.physical.transform.state_inv(xc)).ravel()
 
 

@@ -53,8 +53,19 @@ def test_ppr_backstepping_comparison(ppr_comparison):
     assert m.final_error < 1e-8
     assert m.cost == pytest.approx(8.50657, rel=1e-5)  # Simpson check of the closed loop: 8.50657
     assert m.cost > comp.optimal.cost and m.gap == pytest.approx(m.cost / comp.optimal.cost - 1)
-    # the residue uses P of the DRE of the error system linearised along the reference
-    assert comp.riccati.P(0.0).shape == (6, 6) and m.residue_l2 > 0
+    # the residue uses P of the DRE of the error system (4) linearised along the reference:
+    # A has the chain's ones and A[5, 2] = u1d = -sin t, B[5, 0] = x2d = cos t (by hand here)
+    for t in (0.3, 7.1, 22.4):
+        A = np.zeros((6, 6))
+        A[0, 1] = A[2, 3] = A[4, 5] = 1.0
+        A[5, 2] = -np.sin(t)
+        B = np.zeros((6, 2))
+        B[1, 0] = B[3, 1] = 1.0
+        B[5, 0] = np.cos(t)
+        P, Pd = comp.riccati.P(t), comp.riccati.Pdot(t)
+        dre = Pd + P @ A + A.T @ P - P @ B @ B.T @ P + np.eye(6)
+        assert np.abs(dre).max() < 1e-7 * np.abs(P).max()
+    assert m.residue_l2 > 0
 
 
 def test_written_files_follow_the_contract(car_comparison, tmp_path):

@@ -160,3 +160,13 @@ def test_bad_dimension_is_rejected():
         get_model("chained", n=2)
     with pytest.raises(ValueError, match="model.chains"):
         get_model("chained", chains=[1])
+
+
+@pytest.mark.parametrize("n", [3, 4, 6])
+@pytest.mark.parametrize("kind", ["group", "conventional"])
+def test_error_inverse_undoes_error_map(n, kind):
+    model = get_model("chained", n=n)
+    emap, inv = model.error_map(kind), model.error_inverse(kind)
+    for _ in range(10):
+        x, xd = RNG.normal(size=n), RNG.normal(size=n)
+        assert np.abs(np.array(inv(emap(x, xd), xd)).ravel() - x).max() < 1e-12

@@ -22,21 +22,17 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..gramians import split_applies
 from ..models.chained import subsystems
 from ..observers.ltv import ltv_observer
+from ..riccati import solve_riccati
 from .base import FeedbackLaw, register_law
 
 GRID_STEP = 0.01  # spacing of the P2 samples behind the B-spline (error ~ h^4)
 
 
-def is_chained_group_tracking(problem):
-    """Whether ``problem`` is a tracking problem of the (n,2) chained form with the group error."""
-    return (problem.is_tracking and problem.model.kind == "chained" and problem.error == "group"
-            and problem.nu == 2)
-
-
 def _check_problem(problem, law):
-    if not is_chained_group_tracking(problem):
+    if not split_applies(problem):
         raise ValueError(f"law {law}: needs a tracking problem of the (n,2) chained form with the "
                          f"group error (seed 001); {problem.name!r} is not one")
 
@@ -48,7 +44,6 @@ def riccati_spline(problem, riccati=None, step=GRID_STEP):
     ``[t0, tf]`` (a little beyond, so the integrator may step past ``tf``).
     """
     if riccati is None:
-        from ..riccati import solve_riccati
         riccati = solve_riccati(problem)
     n = problem.nx
     span = problem.tf - problem.t0
@@ -122,7 +117,7 @@ def _output_feedback(problem, name, title, near, delta, zhat0, riccati):
 
 
 @register_law("sfso", "state-feedback sub-optimal tracking, chained form (seed 001 eq. 39)",
-              is_chained_group_tracking)
+              split_applies)
 def sfso(problem, riccati=None):
     """State-feedback sub-optimal law (39): the linear optimal control of the nominal system.
 
@@ -137,7 +132,7 @@ def sfso(problem, riccati=None):
 
 
 @register_law("sfno", "state-feedback near-optimal tracking, chained form (seed 001 eqs. 49, 52)",
-              is_chained_group_tracking)
+              split_applies)
 def sfno(problem, riccati=None):
     """State-feedback near-optimal law (49)+(52): (39) plus the residue-minimising term.
 
@@ -150,7 +145,7 @@ def sfno(problem, riccati=None):
 
 
 @register_law("ofso", "output-feedback sub-optimal tracking with LTV observer (seed 001 eqs. 58-60, 70)",
-              is_chained_group_tracking)
+              split_applies)
 def ofso(problem, delta=2.0, zhat0=None, riccati=None):
     """Output-feedback sub-optimal law (70) with the observer (58)-(60).
 
@@ -168,7 +163,7 @@ def ofso(problem, delta=2.0, zhat0=None, riccati=None):
 
 
 @register_law("ofno", "output-feedback near-optimal tracking with LTV observer (seed 001 eqs. 69, 71, 72)",
-              is_chained_group_tracking)
+              split_applies)
 def ofno(problem, delta=2.0, zhat0=None, riccati=None):
     """Output-feedback near-optimal law (69)+(71)+(72) with the observer (58)-(60).
 

@@ -58,8 +58,8 @@ class Model:
     error_kinds : tuple of str
         Tracking-error definitions the model supports; ``"conventional"`` (``x - x_d``)
         exists for every model, others (the chained form's Lie-group error) are built by
-        the model family's own ``_error_builder(kind)``, which returns the pair
-        ``(error_system, error_map)`` of casadi Functions.
+        the model family's own ``_error_builder(kind)``, which returns the triple
+        ``(error_system, error_map, error_inverse)`` of casadi Functions.
     """
 
     kind: str
@@ -84,29 +84,29 @@ class Model:
     def ny(self) -> int:
         return int(self.output.size1_out(0))
 
+    def _error_functions(self, kind):
+        if kind not in self.error_kinds:
+            raise ValueError(
+                f"model.error: {self.kind!r} supports {list(self.error_kinds)}, not {kind!r}")
+        if kind == "conventional":
+            return conventional_error_functions(self)
+        return self._error_builder(kind)
+
     def error_system(self, kind: str = "conventional") -> ca.Function:
         """Tracking-error dynamics ``(t, xe, v, xd, ud) -> xe'``.
 
         ``v = u - ud`` is the feedback part of the input and ``xd`` the reference state,
         which obeys the same model driven by ``ud``.
         """
-        if kind not in self.error_kinds:
-            raise ValueError(
-                f"model.error: {self.kind!r} supports {list(self.error_kinds)}, not {kind!r}")
-        if kind == "conventional":
-            return conventional_error_system(self)
-        return self._error_builder(kind)[0]
+        return self._error_functions(kind)[0]
 
     def error_map(self, kind: str = "conventional") -> ca.Function:
         """The error definition ``(x, xd) -> xe`` matching :meth:`error_system`."""
-        if kind not in self.error_kinds:
-            raise ValueError(
-                f"model.error: {self.kind!r} supports {list(self.error_kinds)}, not {kind!r}")
-        if kind == "conventional":
-            x = ca.SX.sym("x", self.nx)
-            xd = ca.SX.sym("xd", self.nx)
-            return ca.Function("error", [x, xd], [x - xd], ["x", "xd"], ["xe"])
-        return self._error_builder(kind)[1]
+        return self._error_functions(kind)[1]
+
+    def error_inverse(self, kind: str = "conventional") -> ca.Function:
+        """The state from the error, ``(xe, xd) -> x`` (the inverse of :meth:`error_map`)."""
+        return self._error_functions(kind)[2]
 
 
 def build_model(kind, states, inputs, params, t, x, u, xdot, y=None, **extra) -> Model:
@@ -118,13 +118,22 @@ def build_model(kind, states, inputs, params, t, x, u, xdot, y=None, **extra) ->
                  f=f, output=output, **extra)
 
 
-def conventional_error_system(model: Model) -> ca.Function:
-    """``xe = x - xd``: ``xe' = f(t, xe + xd, ud + v) - f(t, xd, ud)`` (seed 001 §1.6)."""
+def conventional_error_functions(model: Model):
+    """``xe = x - xd`` (seed 001 §1.6): the error system
+    ``xe' = f(t, xe + xd, ud + v) - f(t, xd, ud)``, the error map and its inverse."""
     t = ca.SX.sym("t")
     xe = ca.SX.sym("xe", model.nx)
     v = ca.SX.sym("v", model.nu)
+    x = ca.SX.sym("x", model.nx)
     xd = ca.SX.sym("xd", model.nx)
     ud = ca.SX.sym("ud", model.nu)
     rhs = model.f(t, xe + xd, ud + v) - model.f(t, xd, ud)
-    return ca.Function("fe", [t, xe, v, xd, ud], [ca.simplify(rhs)],
-                       ["t", "xe", "v", "xd", "ud"], ["xedot"])
+    return (ca.Function("fe", [t, xe, v, xd, ud], [ca.simplify(rhs)],
+                        ["t", "xe", "v", "xd", "ud"], ["xedot"]),
+            ca.Function("error", [x, xd], [x - xd], ["x", "xd"], ["xe"]),
+            ca.Function("state", [xe, xd], [xe + xd], ["xe", "xd"], ["x"]))
+
+
+def conventional_error_system(model: Model) -> ca.Function:
+    """The conventional error system of ``model`` (see :func:`conventional_error_functions`)."""
+    return conventional_error_functions(model)[0]

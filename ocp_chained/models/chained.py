@@ -214,7 +214,9 @@ def chained(n=3, chains=None):
         x = ca.SX.sym("x", nx)
         rhs = _group_error_rhs(xe, v, ud, chains)
         return (ca.Function("fe", [te, xe, v, xd, ud], [rhs], ["t", "xe", "v", "xd", "ud"], ["xedot"]),
-                ca.Function("error", [x, xd], [group_error(x, xd, chains)], ["x", "xd"], ["xe"]))
+                ca.Function("error", [x, xd], [group_error(x, xd, chains)], ["x", "xd"], ["xe"]),
+                # x = x_d * x_e (spec §1.4)
+                ca.Function("state", [xe, xd], [group_product(xd, xe, chains)], ["xe", "xd"], ["x"]))
 
     params = {"n": nx} if len(chains) == 1 else {"chains": list(chains)}
     return build_model("chained", states, inputs, params, t, x, u,

@@ -12,8 +12,9 @@ from pathlib import Path
 
 from ..analysis import gap_time, running_cost_history
 from ..compare import write_comparison
+from ..gramians import ucc_report
 from ..io import atomic_write_bytes, atomic_write_text
-from .figures import build_figures
+from .figures import build_figures, riccati_eigenvalues
 from .html import render
 
 __all__ = ["report", "ucc_for_report"]
@@ -21,7 +22,6 @@ __all__ = ["report", "ucc_for_report"]
 
 def ucc_for_report(problem):
     """The UCC report shown in the report (window: 20 or a third of the horizon)."""
-    from ..gramians import ucc_report
     window = min(20.0, (problem.tf - problem.t0) / 3)
     return ucc_report(problem, window=window, num=201)
 
@@ -51,7 +51,8 @@ def report(comparison, out_dir, progress=None, timestamp=None):
     say("controllability report of the nominal linear system")
     ucc = ucc_for_report(comp.problem)
     say("figures")
-    figures = build_figures(comp, ucc)
+    eigen = riccati_eigenvalues(comp)
+    figures = build_figures(comp, eigen, ucc)
     opt = comp.optimal
     j_opt = running_cost_history(comp.problem, opt.t, opt.x, opt.u)
     gap_times = {name: gap_time(r.trajectory.t, r.trajectory.running_cost, opt.t, j_opt)
@@ -61,4 +62,4 @@ def report(comparison, out_dir, progress=None, timestamp=None):
     write_comparison(comp, out)
     for k, fig in enumerate(figures, 1):
         atomic_write_bytes(out / f"figure{k:02d}_{fig.key}.png", fig.png)
-    return atomic_write_text(out / "report.html", render(comp, figures, gap_times, ucc, stamp))
+    return atomic_write_text(out / "report.html", render(comp, figures, gap_times, eigen, ucc, stamp))

@@ -18,6 +18,7 @@ import numpy as np
 from matplotlib.figure import Figure as _MplFigure
 
 from ..analysis import running_cost_history
+from ..models.second_order import ppr_lbar
 from .physical import physical_path
 
 DPI = 110
@@ -124,10 +125,9 @@ def cost_figure(comp, colors):
     return _finish(fig, ax, "t", "½∫₀ᵗ (x'Qx + u'Ru)", "Accumulated running cost")
 
 
-def riccati_figure(comp):
-    p, ric = comp.problem, comp.riccati
-    t = np.linspace(p.t0, p.tf, 600)
-    eig = np.linalg.eigvalsh(np.asarray(ric.P(t)).reshape(t.size, p.nx, p.nx))
+def riccati_figure(comp, eigen):
+    p = comp.problem
+    t, eig = eigen
     fig, ax = _subplots(figsize=(9, 3.4))
     for k in range(eig.shape[1]):
         ax.semilogy(t, eig[:, k], lw=1.2, label=f"λ{k + 1}")
@@ -214,13 +214,22 @@ def observer_figure(comp, colors):
     return _finish(fig, ax, "t", "||z - ẑ||", "Observer estimation error", log=True)
 
 
+def riccati_eigenvalues(comp, num=600):
+    """``(t, eig)``: the eigenvalues of ``P(t)`` at ``num`` times on the horizon."""
+    p = comp.problem
+    t = np.linspace(p.t0, p.tf, num)
+    return t, np.linalg.eigvalsh(np.asarray(comp.riccati.P(t)).reshape(t.size, p.nx, p.nx))
+
+
 def _ppr_lbar(problem):
-    from ..models.second_order import ppr_lbar
     return ppr_lbar(**problem.physical.params)
 
 
-def build_figures(comp, ucc=None):
-    """All figures of a comparison, in report order."""
+def build_figures(comp, eigen, ucc=None):
+    """All figures of a comparison, in report order.
+
+    ``eigen`` is ``(t, eigenvalues of P(t))`` on the horizon (:func:`riccati_eigenvalues`).
+    """
     p = comp.problem
     colors = _colors(list(comp.laws))
     chained = p.model.kind == "chained" and p.is_tracking
@@ -267,7 +276,7 @@ def build_figures(comp, ucc=None):
         ]
     figs.append(Figure("riccati", "Eigenvalues of the Riccati solution P(t)",
                        "The weight of the costate parametrisation λ = P(t)x used by the residue "
-                       "(and by the seed-001 laws).", "", riccati_figure(comp)))
+                       "(and by the seed-001 laws).", "", riccati_figure(comp, eigen)))
     if ucc is not None:
         figs.append(Figure("ucc", "Uniform complete controllability",
                            "Smallest and largest eigenvalue of the controllability Gramian of the "

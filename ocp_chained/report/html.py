@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from ..analysis import cost_split
+
 CSS = """
 body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;max-width:1040px;margin:2em auto;
 padding:0 1em;color:#1d1d1f;line-height:1.45}
@@ -138,7 +140,6 @@ def laws_section(comp):
 
 def summary_section(comp, gap_times):
     """Plain-language reading of the numbers: how far each law is from the optimum, and why."""
-    from ..analysis import cost_split
     p, o = comp.problem, comp.optimal
     ox, ou = cost_split(p, o.t, o.x, o.u)
     parts = [f"The optimum costs J* = {_fmt(o.cost, 8)} (status {html.escape(o.status)}): "
@@ -190,11 +191,9 @@ def notes_section(figures):
     return '<section id="notes"><h2>Notes</h2>' + body + "</section>"
 
 
-def analysis_section(comp, ucc):
+def analysis_section(eigen, ucc):
     """Riccati and controllability facts behind the residue."""
-    p, ric = comp.problem, comp.riccati
-    t = np.linspace(p.t0, p.tf, 600)
-    eig = np.linalg.eigvalsh(np.asarray(ric.P(t)).reshape(t.size, p.nx, p.nx))
+    eig = eigen[1]
     rows = [("eigenvalues of P(t) on the horizon", f"[{_fmt(eig.min())}, {_fmt(eig.max())}]")]
     if ucc is not None:
         rows += [("controllability window δ", _fmt(ucc.window)),
@@ -210,7 +209,7 @@ def analysis_section(comp, ucc):
             + _table(["item", "value"], rows, left=2) + "</section>")
 
 
-def render(comp, figures, gap_times, ucc, timestamp):
+def render(comp, figures, gap_times, eigen, ucc, timestamp):
     """The report page as a string."""
     title = f"Optimality comparison — {comp.problem.name}"
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
@@ -218,6 +217,6 @@ def render(comp, figures, gap_times, ucc, timestamp):
             f"<style>{CSS}</style></head><body>\n<h1>{html.escape(title)}</h1>\n"
             f'<p class="timestamp" data-timestamp="1">{html.escape(_timing_line(comp, timestamp))}</p>\n'
             + summary_section(comp, gap_times) + "\n" + problem_section(comp) + "\n"
-            + optimum_section(comp) + "\n" + laws_section(comp) + "\n" + analysis_section(comp, ucc) + "\n"
+            + optimum_section(comp) + "\n" + laws_section(comp) + "\n" + analysis_section(eigen, ucc) + "\n"
             + figures_section(figures) + "\n"
             + notes_section(figures) + "\n</body></html>\n")

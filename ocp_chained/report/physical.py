@@ -1,15 +1,15 @@
 """Map error-coordinate trajectories back to the physical plant of a problem.
 
-Chained state: ``x = x_d * x_e`` for the group error (seed 001 §1.4) or ``x = x_e + x_d``;
-physical state through the inverse transform; physical inputs through the inverse input map
-(e.g. the PPR feedback map (30) gives the torques).
+Model state from the error by the model's inverse error map (``x = x_d * x_e`` for the
+group error, seed 001 §1.4; ``x = x_e + x_d`` otherwise); physical state through the
+inverse transform; physical inputs through the inverse input map (e.g. the PPR feedback
+map (30) gives the torques).
 """
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
 
-from ..models.chained import chains_of, group_product
 
 
 def physical_path(problem, t, x, xd, u=None):
@@ -31,12 +31,7 @@ def physical_path(problem, t, x, xd, u=None):
     tr = p.physical.transform
     xs = ca.SX.sym("x", p.nx)
     xds = ca.SX.sym("xd", p.nx)
-    if not p.is_tracking:
-        xc = xs
-    elif p.error == "group":
-        xc = group_product(xds, xs, chains_of(p.model))
-    else:
-        xc = xs + xds
+    xc = p.model.error_inverse(p.error)(xs, xds) if p.is_tracking else xs
     ts = ca.SX.sym("t")
     q = tr.state_inv(xc)
     if u is None:
