@@ -1,6 +1,6 @@
 """Cost, optimality residue and convergence metrics of closed-loop trajectories.
 
-The **generic optimality residue** (seed 001 eqs. 6-7 in the form of spec §2.4): with the
+The **generic optimality residue** ([NearOpt] eqs. 6-7): with the
 costate parametrised as ``lambda = P(t) x``, a symmetric state-independent ``P``, and the
 control ``u`` held fixed while differentiating the Hamiltonian,
 
@@ -53,7 +53,7 @@ def residue_function(problem, law=None):
             xa = obs.estimate(t, second, x)
             xa_dot = (ca.jacobian(xa, second) @ obs.f(t, second, x, u)
                       + ca.jacobian(xa, x) @ f(t, x, u, xd) + ca.jacobian(xa, t))
-    xs = ca.SX.sym("xs", n)  # differentiate f in x with u held fixed (spec §2.4)
+    xs = ca.SX.sym("xs", n)  # differentiate f in x with u held fixed ([NearOpt] eq. 7)
     dfdx = ca.substitute(ca.jacobian(f(t, xs, u, xd), xs), xs, xa)
     E = Pdot @ xa + P @ xa_dot + Q @ x + dfdx.T @ (P @ xa)
     name2 = "u" if law is None else "xhat"

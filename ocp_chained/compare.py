@@ -70,7 +70,7 @@ class Comparison:
     guess_law: str | None = None
 
     def summary(self):
-        """The ``comparison.json`` content (ARCHITECTURE.md contract, extended)."""
+        """The ``comparison.json`` content (the result-folder contract of docs/design.md)."""
         opt = self.optimal
         out = {
             "problem": self.problem.name,

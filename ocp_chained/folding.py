@@ -1,6 +1,6 @@
-"""Time folding / unfolding of the nominal subsystem (seed 001 Sec. II-F, Examples 1-4).
+"""Time folding / unfolding of the nominal subsystem ([NearOpt] Sec. II-F, Examples 1-4).
 
-Spec ``near_optimal.md`` §5. A time change ``t = t(tau)`` maps the nominal subsystem
+A time change ``t = t(tau)`` maps the nominal subsystem
 (eq. 11) ``dz/dt = u1d(t) A* z + B2 v2`` into (eq. 18)
 ``dz/dtau = u1d'(tau) A* z + B2 v2'`` with ``u1d'(tau) = (dt/dtau) u1d(t(tau))`` and
 ``v2' = (dt/dtau) v2`` (chain rule; :func:`fold_time`).
@@ -137,7 +137,7 @@ def example1(omega=1.0, kappa="t+1"):
     omega : float, default 1.0
     kappa : {"t+1", "sqrt(t+1)"}
         ``t + 1`` gives ``tau = ln(1 + t)``; ``sqrt(t + 1)`` gives ``tau = 2 (sqrt(1 + t) - 1)``.
-        ``1/kappa`` is not integrable, so the map is onto ``[0, inf)`` (spec §5: the OCR's
+        ``1/kappa`` is not integrable, so the map is onto ``[0, inf)`` (the OCR's
         "1/kappa in L1" must read "not in L1").
 
     Returns
@@ -178,7 +178,7 @@ def example2(omega0=1.0, omega1=1.0, omega2=1.0):
     """Example 2: a piecewise ``u1d`` and the paper's time-folding map.
 
     ``u1d(t) = omega0 (1+t)^{-3} cos(omega1 t)`` on ``[2^{2k} - 1, 2^{2k+1} - 1)`` and
-    ``cos(omega2 t)`` on ``[2^{2k+1} - 1, 2^{2k+2} - 1)`` (the amplitude is the spec's best
+    ``cos(omega2 t)`` on ``[2^{2k+1} - 1, 2^{2k+2} - 1)`` (the amplitude is our best
     reading of garbled OCR). The map is ``tau = ln(1 + t)`` on the first kind and
     ``tau = (2k+1) ln 2 + ln 2 (t - 2^{2k+1} + 1)/2^{2k+1}`` on the second; it sends the
     intervals onto ``[2k ln2, (2k+1) ln2)`` and ``[(2k+1) ln2, (2k+2) ln2)``.
@@ -187,7 +187,7 @@ def example2(omega0=1.0, omega1=1.0, omega2=1.0):
     -------
     Folding
         ``folded`` follows the chain rule, so on the second kind it carries the factor
-        ``dt/dtau = 2^{2k+1}/ln 2``, which (eq. 19) as printed lacks (spec §5: inconsistent;
+        ``dt/dtau = 2^{2k+1}/ln 2``, which (eq. 19) as printed lacks (the paper is inconsistent here;
         only the time maps are reliable).
     """
     w0, w1, w2 = (_positive(v, f"omega{i}") for i, v in enumerate((omega0, omega1, omega2)))
@@ -298,7 +298,7 @@ def example4(omega=1.0, x1_0=1.0, u1_0=0.0, t0=0.0):
 
     With ``s = t - t0 + 1`` and ``c = (u1(t0) + x1(t0)/2)/omega``:
     ``x1 = s^{-1/2} [x1(t0) cos(omega (t - t0)) + c sin(omega (t - t0))]`` and ``u1 = x1'``
-    (spec §5; the bracket in (eq. 20) carries a minus sign).
+    (derived here; the bracket in (eq. 20) carries a minus sign).
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """Linear time-varying nominal systems: transition matrices, Gramians and UCC/UCO reports.
 
-Seed 001 (near-optimal tracking of (n,2) chained systems), spec ``near_optimal.md`` §4:
+[NearOpt] (near-optimal tracking of (n,2) chained systems), eqs. 11-16 and Def. 1:
 
 * the nominal LTV subsystem (eq. 11) ``z' = u1d(t) A* z + B2 v2``, ``y2e = C2 z``, whose
   transition matrix is closed form (eq. 13): ``Phi(t, tau) = exp(A* beta(t, tau))`` with
@@ -9,7 +9,7 @@ Seed 001 (near-optimal tracking of (n,2) chained systems), spec ``near_optimal.m
 * the controllability Gramian (eq. 12) ``W_c(t, t+d) = int_t^{t+d} Phi(t,s) B B' Phi(t,s)' ds``
   and the observability Gramian (eq. 16) ``W_o(t, t+d) = int_t^{t+d} Phi(s,t)' C' C Phi(s,t) ds``
   by adaptive composite Gauss-Legendre quadrature;
-* a uniform-complete-controllability / observability report over a horizon (spec §4.4):
+* a uniform-complete-controllability / observability report over a horizon (Def. 1, tested numerically):
   ``lambda_min``, ``lambda_max`` of the Gramian against the window start, their extremes,
   ``max ||Phi(t, t+d)||`` and a verdict that includes a trend test (see :func:`gramian_report`).
 
@@ -538,7 +538,7 @@ def gramian(system, t, window, kind="controllability", *, rtol=1e-8, nodes=16, p
 # ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class GramianReport:
-    """Uniform complete controllability / observability over a horizon (spec §4.4).
+    """Uniform complete controllability / observability over a horizon ([NearOpt] Def. 1).
 
     Attributes
     ----------
@@ -621,7 +621,7 @@ def _trend(t, lam, n_blocks, trend_ratio):
 
 def gramian_report(system, window, t, *, kind="controllability", refine=True, tol=1e-12,
                    n_blocks=8, trend_ratio=0.5, rtol=1e-8):
-    """UCC / UCO report of an LTV system over window starts ``t`` (spec §4.4).
+    """UCC / UCO report of an LTV system over window starts ``t`` ([NearOpt] Def. 1).
 
     Parameters
     ----------
@@ -652,7 +652,7 @@ def gramian_report(system, window, t, *, kind="controllability", refine=True, to
 
     Notes
     -----
-    Trend test (spec §4.4 step 4: "no downward trend as t grows"). The window starts are
+    Trend test ("no downward trend as t grows": uniformity in Def. 1 over a finite horizon). The window starts are
     split into ``n_blocks`` equal consecutive blocks and ``m_k = min lambda_min`` is taken
     on each. A downward trend is declared when (i) every block of the second half sets a
     new low against the block before it (``m_k < m_{k-1}`` for ``k >= K/2``), and (ii) the
@@ -708,7 +708,7 @@ def _report(source, window, kind, t, num, nominal, options):
 
 
 def ucc_report(source, window, *, t=None, num=401, nominal="auto", **options):
-    """Uniform complete controllability report (Def. 1, spec §4.4).
+    """Uniform complete controllability report ([NearOpt] Def. 1).
 
     Parameters
     ----------

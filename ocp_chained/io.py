@@ -4,7 +4,7 @@ Every file is written to a temporary file in the target folder, flushed to disk 
 into place with :func:`os.replace`, so a reader never sees a half-written file and an
 interrupted run leaves the previous file intact.
 
-``solution.json`` (see ARCHITECTURE.md): ``problem``, ``status``, ``cost``, ``iterations``,
+``solution.json`` (see docs/design.md): ``problem``, ``status``, ``cost``, ``iterations``,
 ``build_time_s``, ``solve_time_s``, ``mesh`` {``N``, ``degree``, ``scheme``}, ``pmp``
 {``hamiltonian_spread``, ``stationarity_max``, ``costate_residual_max``, ...}, plus the
 extensions ``solver`` (the settings used), ``convergence`` and ``indirect`` (``null`` when

@@ -1,4 +1,4 @@
-"""Reference trajectories: ``x_d' = f(t, x_d, u_d(t))``, ``x_d(t0) = x_d0`` (seed 001 eq. 2).
+"""Reference trajectories: ``x_d' = f(t, x_d, u_d(t))``, ``x_d(t0) = x_d0`` ([NearOpt] eq. 2).
 
 ``u_d(t)`` is given by expression strings of ``t`` and stays symbolic (CasADi), so any
 derivative of it is exact. ``x_d(t)`` is integrated once, on demand, with a high-order

@@ -1,6 +1,6 @@
 """Differential and algebraic Riccati equations of the nominal linear (error) system.
 
-Seed 001, spec ``near_optimal.md`` §6 (Lemma 3, eqs. 23-32):
+[NearOpt] Lemma 3, eqs. 23-32:
 
 * the state-independent Riccati equation (eq. 26) / DRE (eq. 28)
   ``P' = -(P A + A' P - P B R^{-1} B' P + M)``, ``M = C' Q C`` (our ``Q`` is already the
@@ -204,7 +204,7 @@ def solve_dre(A, B, Q, R, t_span, terminal=None, *, method=METHOD, rtol=RTOL, at
 
 def solve_periodic_dre(A, B, Q, R, t0, period, terminal=None, *, tol=1e-10, max_periods=100,
                        method=METHOD, rtol=RTOL, atol=ATOL, grid=257):
-    """Periodic solution of the DRE for data of period ``period`` (spec §6).
+    """Periodic solution of the DRE for data of period ``period`` ([NearOpt] eq. 28 with periodic data).
 
     The equation is integrated backward over ``[t0, t0 + period]`` repeatedly, each sweep
     starting from the value the previous one reached at ``t0`` (the first from
@@ -344,8 +344,8 @@ def solve_riccati(problem, *, horizon="infinite", period=None, horizon_factor=3.
     ----------
     problem : Problem
     horizon : {"infinite", "finite"}, default "infinite"
-        ``"infinite"``: the infinite-horizon solution (the limit ``T_f -> inf`` of spec
-        §6), either periodic (``period`` given) or integrated backward with ``P = 0`` from
+        ``"infinite"``: the infinite-horizon solution (the limit ``T_f -> inf`` of
+        [NearOpt] Lemma 3), either periodic (``period`` given) or integrated backward with ``P = 0`` from
         the far terminal time ``T_f = tf + horizon_factor (tf - t0)``; ``P`` is then defined
         on ``[t0, T_f]``. ``"finite"``: the finite-horizon LQR solution on ``[t0, tf]`` with
         ``P(tf) = S`` (the problem's terminal matrix, zero without terminal cost).

@@ -3,7 +3,7 @@
 The closed loop is one CasADi ODE in the augmented state
 ``s = [x; xhat; xd; J]`` (problem state or physical plant state, observer state, reference
 state when needed, running cost), integrated by SUNDIALS CVODES (BDF, stiff-capable: the
-LTV observer gain of seed 001 peaks near 2e4) with exact Jacobians, and reported on a fixed
+LTV observer gain of [NearOpt] peaks near 2e4) with exact Jacobians, and reported on a fixed
 output grid. A :class:`Simulator` builds the integrator once; :func:`simulate` is the
 one-call convenience.
 """

@@ -1,4 +1,4 @@
-"""Cascaded backstepping tracker of seed 000 (spec cascaded_backstepping.md, §6-9).
+"""Cascaded backstepping tracker of [Aneke 2003] (spec cascaded_backstepping.md, §6-9).
 
 Spec checks 3-9 and 11 on the ``ppr_tracking`` problem: the alpha2 forms (15), the explicit
 full derivatives of §7.5, the exact D2 closed loop (23), the initial controls, the D3 closed

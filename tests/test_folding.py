@@ -1,4 +1,4 @@
-"""Time folding / unfolding, seed 001 Examples 1-4 (spec near_optimal.md §5, check 17).
+"""Time folding / unfolding, [NearOpt] Examples 1-4 (spec near_optimal.md §5, check 17).
 
 The paper claims that Examples 1, 2 and 4 restore uniform complete controllability; the
 spec found they do not (a pure time change leaves beta unchanged). These tests assert what

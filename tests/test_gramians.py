@@ -1,4 +1,4 @@
-"""Transition matrices, Gramians and UCC/UCO reports (seed 001 §4, spec checks 6-7)."""
+"""Transition matrices, Gramians and UCC/UCO reports ([NearOpt] §4, spec checks 6-7)."""
 import math
 
 import casadi as ca

@@ -1,4 +1,4 @@
-"""Chained form: Lie-group axioms, error definitions and the error system (seed 001 §1, spec checks 1-3)."""
+"""Chained form: Lie-group axioms, error definitions and the error system ([NearOpt] §1, spec checks 1-3)."""
 import casadi as ca
 import numpy as np
 import pytest

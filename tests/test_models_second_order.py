@@ -1,4 +1,4 @@
-"""Second-order chained form (1)/(4) and the PPR manipulator (27)-(37) of seed 000
+"""Second-order chained form (1)/(4) and the PPR manipulator (27)-(37) of [Aneke 2003]
 (spec cascaded_backstepping.md §1-2, §9)."""
 import math
 

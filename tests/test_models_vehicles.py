@@ -1,4 +1,4 @@
-"""Car-like robot (seed 001 eq. 83, spec near_optimal.md §10) and unicycle (seed 002 (21),
+"""Car-like robot ([NearOpt] eq. 83, spec near_optimal.md §10) and unicycle ([Xi 2003] (21),
 spec switching_scaling.md §10.1): dynamics and transforms to the chained (-like) forms."""
 import math
 
@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 
 import ocp_chained.models as models
 from ocp_chained.models import get_model
-from ocp_chained.models.vehicles import unicycle_seed002_transform
+from ocp_chained.models.vehicles import unicycle_xi_transform
 from helpers import dm, record
 
 N_POINTS = 60
@@ -172,7 +172,7 @@ def test_unicycle_param_validation(kind, bad):
 
 @pytest.mark.parametrize("target", ["chained", "unicycle_chained"])
 def test_unicycle_transforms(record_property, target):
-    """Into the 3-state chained form (model's transform) and seed 002's chained-like form."""
+    """Into the 3-state chained form (model's transform) and [Xi 2003]'s chained-like form."""
     rng = np.random.default_rng(21)
     worst = e_state = e_input = 0.0
     for _ in range(8):
@@ -181,7 +181,7 @@ def test_unicycle_transforms(record_property, target):
         if target == "chained":
             tr, tgt = uni.transform, get_model("chained", n=3)
         else:
-            tr, tgt = unicycle_seed002_transform(p1, p2), get_model(target, p1=p1, p2=p2)
+            tr, tgt = unicycle_xi_transform(p1, p2), get_model(target, p1=p1, p2=p2)
         res = transform_residual(uni, tgt, tr)
         for _ in range(N_POINTS):
             xp = np.r_[rng.uniform(-5, 5, 2), rng.uniform(-4, 4)]
@@ -197,7 +197,7 @@ def test_unicycle_transforms(record_property, target):
 
 
 def test_unicycle_map_formula():
-    tr = unicycle_seed002_transform()
+    tr = unicycle_xi_transform()
     x, y, th = 0.7, -1.1, 0.4
     np.testing.assert_allclose(
         dm(tr.state([x, y, th])),

@@ -1,4 +1,4 @@
-"""Seed-001 laws, observer and optimality residue on car_tracking (spec §7-§10, checks 12-16).
+"""[NearOpt] laws, observer and optimality residue on car_tracking (spec §7-§10, checks 12-16).
 
 The Riccati solution used here is an independent one written in this file (a plain scipy
 backward integration of eq. 28 over five periods), so the laws and residues are checked

@@ -89,12 +89,28 @@ def test_report_numbers_equal_comparison_json(reports, name):
 
 def test_report_says_which_seed_figures_it_reproduces(reports):
     car = (reports["car_tracking"][0] / "report.html").read_text()
-    for fig in ("seed 001 Fig. 1a/1c", "seed 001 Fig. 1e", "seed 001 Fig. 1f", "seed 001 Fig. 2d"):
+    for fig in ("[NearOpt] Fig. 1a/1c", "[NearOpt] Fig. 1e", "[NearOpt] Fig. 1f", "[NearOpt] Fig. 2d"):
         assert fig in car
     ppr = (reports["ppr_tracking"][0] / "report.html").read_text()
-    for fig in ("seed 000 Fig. 2", "seed 000 Fig. 3", "seed 000 Fig. 4"):
+    for fig in ("[Aneke 2003] Fig. 2", "[Aneke 2003] Fig. 3", "[Aneke 2003] Fig. 4"):
         assert fig in ppr
     assert "above the optimum" in car and "above the optimum" in ppr
+
+
+def test_report_stands_alone_and_lists_its_references(reports):
+    """No pointer outside the repository; the notes list the papers the page cites (issue 18)."""
+    from test_standalone import forbidden_hits
+    from ocp_chained.references import REFERENCES, format_reference
+    import html as html_lib
+    for name, keys in (("car_tracking", ["NearOpt"]), ("ppr_tracking", ["Aneke 2003"])):
+        page = (reports[name][0] / "report.html").read_text()
+        assert not forbidden_hits(page), name
+        notes = page.split('<section id="notes">', 1)[1]
+        assert '<ul class="references">' in notes
+        for key in keys:
+            assert html_lib.escape(format_reference(REFERENCES[key])) in notes
+        assert all(html_lib.escape(format_reference(r)) not in notes for k, r in REFERENCES.items()
+                   if f"[{k}]" not in page)
 
 
 def test_report_is_deterministic(reports, tmp_path):

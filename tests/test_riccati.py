@@ -1,4 +1,4 @@
-"""Riccati equations (seed 001 §6, spec near_optimal.md checks 8-11) against independent references."""
+"""Riccati equations ([NearOpt] §6, spec near_optimal.md checks 8-11) against independent references."""
 import math
 
 import numpy as np

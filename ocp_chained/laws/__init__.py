@@ -1,7 +1,7 @@
 """Feedback laws: one interface (:class:`FeedbackLaw`), one module per family, a registry."""
 from .base import FeedbackLaw, Observer, applicable_laws, law_factory, law_names, make_law, register_law
 
-# Importing the families registers their laws (in this order: seed 001, then seed 000).
+# Importing the families registers their laws (in this order: [NearOpt], then [Aneke 2003]).
 from . import near_optimal  # noqa: E402,F401
 from . import backstepping  # noqa: E402,F401
 

@@ -1,8 +1,8 @@
-"""Cascaded backstepping tracker for the second-order chained form (seed 000).
+"""Cascaded backstepping tracker for the second-order chained form ([Aneke 2003]).
 
 Source: Aneke, Nijmeijer and de Jager, "Tracking control of second-order chained form
-systems by cascaded backstepping", Int. J. Robust Nonlinear Control 13 (2003) 95-115; spec
-``cascaded_backstepping.md``. Equation numbers are the paper's.
+systems by cascaded backstepping", Int. J. Robust Nonlinear Control 13 (2003) 95-115.
+Equation numbers are the paper's.
 
 The error state is ``x = (x11, x12, x21, x22, x31, x32)`` of (3), the conventional error of
 the second-order chained form, with error dynamics (4). The law is
@@ -14,7 +14,7 @@ the second-order chained form, with error dynamics (4). The law is
 * (22) ``u2 = u2d - c3 c4 x21 - (c3+c4) x22 + c3 c4 alpha2 + (c3+c4) alpha2' + alpha2''``.
 
 ``alpha2'`` and ``alpha2''`` are total time derivatives along the *full* error dynamics (4)
-under (24) (spec §7.5, "full" variant), which makes the ``D2`` closed loop (23) exact. They
+under (24) (the "full" reading of the paper's Sec. 3.2, derived here), which makes the ``D2`` closed loop (23) exact. They
 are obtained by CasADi differentiation of the symbolic ``alpha2(t, x31, x32)``, whose
 ``t``-dependence is the reference expression ``u1d(t)`` itself, so every derivative of
 ``u1d`` is exact for any reference. ``alpha2'`` does not depend on ``x22``, so ``u2`` does
@@ -88,7 +88,7 @@ def _symbols(problem, k1, k2, c1, c2, d1, d2):
     alpha2 = -a * x[4] - b * x[5]  # (15), second form
 
     # Total time derivative along the full error dynamics (4) under (24) and the reference
-    # system (2). u2 only drives x22, on which alpha2' does not depend (spec §7.5).
+    # system (2). u2 only drives x22, on which alpha2' does not depend.
     xdot = problem.dynamics(t, x, ca.vertcat(v1, 0), xd)
     xddot = problem.reference.model.f(t, xd, ud)
 
@@ -119,7 +119,7 @@ def virtual_controls(problem, k1=4.0, k2=2 * math.sqrt(2), c1=2.0, c2=2.0, d1=0,
     -------
     casadi.Function
         ``(t, x, xd) -> (alpha2, alpha2_dot, alpha2_ddot)``: ``x`` the error state (3), ``xd``
-        the reference chained state; derivatives along (4) closed by (24) (spec §7.5, full).
+        the reference chained state; derivatives along (4) closed by (24) (the full reading).
 
     Raises
     ------
@@ -135,10 +135,10 @@ def virtual_controls(problem, k1=4.0, k2=2 * math.sqrt(2), c1=2.0, c2=2.0, d1=0,
 
 
 @register_law("backstepping",
-              "cascaded backstepping tracker, second-order chained form (seed 000 eqs. 15, 22, 24)",
+              "cascaded backstepping tracker, second-order chained form ([Aneke 2003] eqs. 15, 22, 24)",
               is_second_order_tracking)
 def backstepping(problem, k1=4.0, k2=2 * math.sqrt(2), c1=2.0, c2=2.0, c3=4.0, c4=4.0, d1=0, d2=0):
-    """Cascaded backstepping tracking law (24), (22) of seed 000.
+    """Cascaded backstepping tracking law (24), (22) of [Aneke 2003].
 
     Parameters
     ----------
@@ -153,7 +153,7 @@ def backstepping(problem, k1=4.0, k2=2 * math.sqrt(2), c1=2.0, c2=2.0, c3=4.0, c
         Exponents of (15), non-negative; Prop. 4 needs ``min(d1, d2) >= r``, the
         persistence-of-excitation order (14) of ``u1d``.
 
-    The defaults are the paper's example (spec §9.6).
+    The defaults are the paper's example (Sec. 6).
 
     Returns
     -------

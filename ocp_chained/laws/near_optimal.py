@@ -1,4 +1,4 @@
-"""Sub-optimal and near-optimal tracking laws of (n,2) chained systems (seed 001).
+"""Sub-optimal and near-optimal tracking laws of (n,2) chained systems ([NearOpt]).
 
 State feedback (Theorem 1, Theorem 2):
 
@@ -34,7 +34,7 @@ GRID_STEP = 0.01  # spacing of the P2 samples behind the B-spline (error ~ h^4)
 def _check_problem(problem, law):
     if not split_applies(problem):
         raise ValueError(f"law {law}: needs a tracking problem of the (n,2) chained form with the "
-                         f"group error (seed 001); {problem.name!r} is not one")
+                         f"group error ([NearOpt]); {problem.name!r} is not one")
 
 
 def riccati_spline(problem, riccati=None, step=GRID_STEP):
@@ -116,7 +116,7 @@ def _output_feedback(problem, name, title, near, delta, zhat0, riccati):
                        params={"p1": p1, "delta": float(delta)})
 
 
-@register_law("sfso", "state-feedback sub-optimal tracking, chained form (seed 001 eq. 39)",
+@register_law("sfso", "state-feedback sub-optimal tracking, chained form ([NearOpt] eq. 39)",
               split_applies)
 def sfso(problem, riccati=None):
     """State-feedback sub-optimal law (39): the linear optimal control of the nominal system.
@@ -131,7 +131,7 @@ def sfso(problem, riccati=None):
     return _state_feedback(problem, "sfso", "state feedback, sub-optimal (39)", False, riccati)
 
 
-@register_law("sfno", "state-feedback near-optimal tracking, chained form (seed 001 eqs. 49, 52)",
+@register_law("sfno", "state-feedback near-optimal tracking, chained form ([NearOpt] eqs. 49, 52)",
               split_applies)
 def sfno(problem, riccati=None):
     """State-feedback near-optimal law (49)+(52): (39) plus the residue-minimising term.
@@ -144,7 +144,7 @@ def sfno(problem, riccati=None):
     return _state_feedback(problem, "sfno", "state feedback, near-optimal (49)+(52)", True, riccati)
 
 
-@register_law("ofso", "output-feedback sub-optimal tracking with LTV observer (seed 001 eqs. 58-60, 70)",
+@register_law("ofso", "output-feedback sub-optimal tracking with LTV observer ([NearOpt] eqs. 58-60, 70)",
               split_applies)
 def ofso(problem, delta=2.0, zhat0=None, riccati=None):
     """Output-feedback sub-optimal law (70) with the observer (58)-(60).
@@ -162,7 +162,7 @@ def ofso(problem, delta=2.0, zhat0=None, riccati=None):
                             zhat0, riccati)
 
 
-@register_law("ofno", "output-feedback near-optimal tracking with LTV observer (seed 001 eqs. 69, 71, 72)",
+@register_law("ofno", "output-feedback near-optimal tracking with LTV observer ([NearOpt] eqs. 69, 71, 72)",
               split_applies)
 def ofno(problem, delta=2.0, zhat0=None, riccati=None):
     """Output-feedback near-optimal law (69)+(71)+(72) with the observer (58)-(60).

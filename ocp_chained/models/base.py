@@ -119,7 +119,7 @@ def build_model(kind, states, inputs, params, t, x, u, xdot, y=None, **extra) ->
 
 
 def conventional_error_functions(model: Model):
-    """``xe = x - xd`` (seed 001 §1.6): the error system
+    """``xe = x - xd`` (the conventional alternative to the group error of [NearOpt] eq. 3): the error system
     ``xe' = f(t, xe + xd, ud + v) - f(t, xd, ud)``, the error map and its inverse."""
     t = ca.SX.sym("t")
     xe = ca.SX.sym("xe", model.nx)

@@ -1,7 +1,6 @@
 """The chained form, its Lie-group tracking error and the error system.
 
-Seed 001 (near-optimal tracking of (n,2) chained systems), eqs. (1)-(3), (8)-(11); spec
-``near_optimal.md`` §1 and §3. The (n,m) generalisation of spec §1.7 is the same chain
+[NearOpt] (near-optimal tracking of (n,2) chained systems), eqs. (1)-(3), (8)-(11). The (n,m) generalisation is the same chain
 repeated: ``x1' = u1`` and, for each chain ``c`` of length ``L``,
 ``c_k' = u1 c_{k+1}`` (k < L), ``c_L' = u_{c+1}``.
 
@@ -26,7 +25,7 @@ def shift_matrix(L: int) -> ca.DM:
 
 
 def exp_shift(s, L: int):
-    """``exp(s A*)``: upper-triangular Toeplitz with entries ``s^(j-i)/(j-i)!`` (spec §0)."""
+    """``exp(s A*)``: upper-triangular Toeplitz with entries ``s^(j-i)/(j-i)!``."""
     E = ca.SX.zeros(L, L) if isinstance(s, ca.SX) else ca.DM.zeros(L, L)
     for i in range(L):
         for j in range(i, L):
@@ -55,7 +54,7 @@ def _normalise_chains(n, chains):
 
 
 # ---------------------------------------------------------------------------------------
-# Lie-group structure (spec §1.3-1.4), for a state laid out as [x1, chain_1, chain_2, ...]
+# Lie-group structure ([NearOpt] eqs. 2-3), for a state laid out as [x1, chain_1, chain_2, ...]
 # ---------------------------------------------------------------------------------------
 def group_product(theta, sigma, chains):
     """``theta * sigma``: first entries add; each chain ``sigma_c + exp(sigma_1 A*) theta_c``."""
@@ -66,7 +65,7 @@ def group_product(theta, sigma, chains):
 
 
 def group_inverse(x, chains):
-    """``x^{-1}``: ``-x1`` and ``-exp(-x1 A*) x_c`` per chain (spec §1.3, verified form)."""
+    """``x^{-1}``: ``-x1`` and ``-exp(-x1 A*) x_c`` per chain (verified form: x * x^{-1} = 0, tested)."""
     out = [-x[0]]
     for sl, L in zip(_chain_slices(chains), chains):
         out.append(-ca.mtimes(exp_shift(-x[0], L), x[sl]))
@@ -74,7 +73,7 @@ def group_inverse(x, chains):
 
 
 def group_error(x, xd, chains):
-    """Tracking error ``x_e = x_d^{-1} * x`` in the closed form of spec §1.4."""
+    """Tracking error ``x_e = x_d^{-1} * x`` in closed form."""
     x1e = x[0] - xd[0]
     out = [x1e]
     for sl, L in zip(_chain_slices(chains), chains):
@@ -83,7 +82,7 @@ def group_error(x, xd, chains):
 
 
 # ---------------------------------------------------------------------------------------
-# Error-system matrices of the (n,2) chained form (eq. 3, spec §1.5) and the split (eqs. 8-11)
+# Error-system matrices of the (n,2) chained form (eq. 3) and the split (eqs. 8-11)
 # ---------------------------------------------------------------------------------------
 def A_matrix(u1d, n):
     """``A(u1d)``: rows 2..n-1 carry ``u1d`` on the superdiagonal."""
@@ -162,7 +161,7 @@ def _chain_dynamics(x, u, chains):
 
 
 def _group_error_rhs(xe, v, ud, chains):
-    """Component form of the group-error dynamics for any chains (spec §1.5, §1.7):
+    """Component form of the group-error dynamics for any chains (eq. 3, chain by chain):
     ``c_k' = (u1d + v1) c_{k+1} - u_{c,d} x1e^(L-k)/(L-k)!`` (k < L, 1-based), ``c_L' = v_c``."""
     u1 = ud[0] + v[0]
     out = [v[0]]
@@ -176,14 +175,14 @@ def _group_error_rhs(xe, v, ud, chains):
 
 @register("chained")
 def chained(n=3, chains=None):
-    """The chained form (seed 001 eq. 1).
+    """The chained form ([NearOpt] eq. 1).
 
     Parameters
     ----------
     n : int, default 3
         State dimension of the (n,2) chained form ``x1' = u1, x_i' = x_{i+1} u1, x_n' = u2``.
     chains : list of int, optional
-        Chain lengths of the (n,m) generalisation (spec §1.7); overrides ``n``.
+        Chain lengths of the (n,m) generalisation; overrides ``n``.
         ``chains=[n-1]`` is the (n,2) form.
 
     Returns
@@ -215,7 +214,7 @@ def chained(n=3, chains=None):
         rhs = _group_error_rhs(xe, v, ud, chains)
         return (ca.Function("fe", [te, xe, v, xd, ud], [rhs], ["t", "xe", "v", "xd", "ud"], ["xedot"]),
                 ca.Function("error", [x, xd], [group_error(x, xd, chains)], ["x", "xd"], ["xe"]),
-                # x = x_d * x_e (spec §1.4)
+                # x = x_d * x_e
                 ca.Function("state", [xe, xd], [group_product(xd, xe, chains)], ["xe", "xd"], ["x"]))
 
     params = {"n": nx} if len(chains) == 1 else {"chains": list(chains)}

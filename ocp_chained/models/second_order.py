@@ -1,15 +1,15 @@
 """Second-order chained form and the planar PPR manipulator.
 
-Source: seed 000, Aneke, Nijmeijer and de Jager, "Tracking control of second-order chained
-form systems by cascaded backstepping", Int. J. Robust Nonlinear Control 13 (2003) 95-115;
-spec ``cascaded_backstepping.md``. Equation numbers are the paper's.
+Source: [Aneke 2003], Aneke, Nijmeijer and de Jager, "Tracking control of second-order chained
+form systems by cascaded backstepping", Int. J. Robust Nonlinear Control 13 (2003) 95-115.
+Equation numbers are the paper's.
 
 * Second-order chained form (1): ``x1'' = u1``, ``x2'' = u2``, ``x3'' = x2 u1``. The state is
   ordered like the paper's error vector (3), ``(x1, x1', x2, x2', x3, x3')``, named
   ``(x11, x12, x21, x22, x31, x32)``; with that ordering the conventional error system is
   exactly the error dynamics (4).
 * PPR manipulator: equations of motion (27), second-order nonholonomic constraint (28),
-  coordinate transformation (29) with its velocities (spec §9.3), feedback transformation (30),
+  coordinate transformation (29) with its velocities (differentiated here), feedback transformation (30),
   configuration space (31) ``theta in (-pi/2, pi/2)``, and the example reference (34)-(37).
   ``lbar = I / (m3 l)`` with ``I = I3 + m3 l^2`` (the OCR drops the bar; the transform is
   only correct with ``lbar``).
@@ -51,7 +51,7 @@ def _second_order_rhs(x, u):
 
 @register("second_order_chained")
 def second_order_chained():
-    """The second-order chained form (1) of seed 000.
+    """The second-order chained form (1) of [Aneke 2003].
 
     Returns
     -------
@@ -70,7 +70,7 @@ def second_order_chained():
 
 
 def ppr_lbar(m1=1.0, m2=1.0, m3=1.0, I3=1.0 / 12.0, l=0.5):  # noqa: E741
-    """Effective pendulum length ``lbar = I / (m3 l)``, ``I = I3 + m3 l^2`` (spec §9.2).
+    """Effective pendulum length ``lbar = I / (m3 l)``, ``I = I3 + m3 l^2`` (Sec. 5.2; the OCR drops the bar).
 
     Accepts the full :func:`ppr` parameter set so that ``ppr_lbar(**model.params)`` works;
     only ``m3``, ``I3`` and ``l`` matter. The defaults give ``lbar = 2/3``.
@@ -215,7 +215,7 @@ def ppr(m1=1.0, m2=1.0, m3=1.0, I3=1.0 / 12.0, l=0.5):  # noqa: E741
 
 
 def ppr_reference(t, r1=1.0, r2=1.0, a=1.0, x1d0=0.0, x3d0=0.0, lbar=None):
-    """Example reference of seed 000: chained state (36) and inputs (34).
+    """Example reference of [Aneke 2003]: chained state (36) and inputs (34).
 
     Parameters
     ----------

@@ -1,9 +1,8 @@
 """Wheeled vehicles: the car-like robot and the unicycle, with their chained-form transforms.
 
 Car-like robot
-    Kinematics (eq. 83) of the near-optimal tracking paper (seed 001, spec
-    ``near_optimal.md`` §10.1) and its transformation to the 4-state (n = 4) chained form
-    ``x1' = u1, x2' = x3 u1, x3' = x4 u1, x4' = u2`` (spec §10.2)::
+    Kinematics (eq. 83) of the near-optimal tracking paper ([NearOpt] Sec. V) and its transformation to the 4-state (n = 4) chained form
+    ``x1' = u1, x2' = x3 u1, x3' = x4 u1, x4' = u2``::
 
         x_c' = rho_c cos(theta_c) w_c1          theta_c' = (rho_c / l_c) tan(phi_c) w_c1
         y_c' = rho_c sin(theta_c) w_c1          phi_c'   = w_c2
@@ -12,8 +11,8 @@ Car-like robot
     ``theta_c = ±pi/2`` and at ``phi_c = ±pi/2``.
 
 Unicycle with unknown parameters
-    Example (21) of the switching input-state-scaling paper (seed 002, Xi, Feng, Jiang and
-    Cheng, IEEE TAC 48(10) 2003; spec ``switching_scaling.md`` §10.1)::
+    Example (21) of the switching input-state-scaling paper ([Xi 2003], Xi, Feng, Jiang and
+    Cheng, IEEE TAC 48(10) 2003, Sec. IV)::
 
         x' = p1 v cos(theta),   y' = p1 v sin(theta),   theta' = p2 omega
 
@@ -23,7 +22,7 @@ Unicycle with unknown parameters
 
         x0' = p2 u0,   x1' = p2 x2 u0,   x2' = p1 u - p2 x1 u0
 
-    (the perturbed chained system (1) of seed 002 with ``d0 = d1 = p2``, ``d2 = p1`` and the
+    (the perturbed chained system (1) of [Xi 2003] with ``d0 = d1 = p2``, ``d2 = p1`` and the
     skew term ``phi_2 = -p2 x1 u0``). That target system is registered here as its own model,
     ``unicycle_chained``, so that the unicycle transform can be checked against it.
 """
@@ -37,7 +36,7 @@ import casadi as ca
 from . import register
 from .base import Transform, build_model
 
-__all__ = ["car_like", "unicycle", "unicycle_chained", "unicycle_seed002_transform"]
+__all__ = ["car_like", "unicycle", "unicycle_chained", "unicycle_xi_transform"]
 
 
 def _positive(name, value):
@@ -77,7 +76,7 @@ def car_like(rho_c=1.0, l_c=1.0):
         ``kind="car_like"``, states ``(x_c, y_c, theta_c, phi_c)``, inputs
         ``(w_c1, w_c2)`` (driving-wheel angular velocity, steering rate), output
         ``y = (x_c, y_c)`` (the guide point). ``transform`` maps into the registry model
-        ``"chained"`` with n = 4 (spec ``near_optimal.md`` §10.2)::
+        ``"chained"`` with n = 4 ([NearOpt] Sec. V)::
 
             x1 = x_c, x2 = y_c, x3 = tan(theta_c), x4 = tan(phi_c) / (l_c cos^3(theta_c))
             u1 = rho_c cos(theta_c) w_c1
@@ -133,7 +132,7 @@ def car_like(rho_c=1.0, l_c=1.0):
 
 @register("unicycle")
 def unicycle(p1=1.0, p2=1.0):
-    """Unicycle with unknown positive parameters (example (21) of seed 002).
+    """Unicycle with unknown positive parameters (example (21) of [Xi 2003]).
 
     Parameters
     ----------
@@ -147,7 +146,7 @@ def unicycle(p1=1.0, p2=1.0):
     Model
         ``kind="unicycle"``, states ``(x, y, theta)``, inputs ``(v, omega)``, dynamics
         ``x' = p1 v cos(theta)``, ``y' = p1 v sin(theta)``, ``theta' = p2 omega``, output the
-        full state. ``transform`` (target the 3-state ``"chained"`` form) uses seed 002's
+        full state. ``transform`` (target the 3-state ``"chained"`` form) uses [Xi 2003]'s
         coordinates ``x1 = theta``, ``x2 = x sin(theta) - y cos(theta)``,
         ``x3 = x cos(theta) + y sin(theta)`` and the inputs ``u1 = p2 omega``,
         ``u2 = p1 v - p2 omega x2``; it is global (no singularity), with inverse
@@ -160,10 +159,10 @@ def unicycle(p1=1.0, p2=1.0):
 
     Notes
     -----
-    Keeping the physical inputs instead, ``(u0, u) = (omega, v)``, gives seed 002's
+    Keeping the physical inputs instead, ``(u0, u) = (omega, v)``, gives [Xi 2003]'s
     chained-*like* system ``x0' = p2 u0, x1' = p2 x2 u0, x2' = p1 u - p2 x1 u0``
-    (:func:`unicycle_chained`, map :func:`unicycle_seed002_transform`), for which the
-    controller of spec ``switching_scaling.md`` §10.2 is designed.
+    (:func:`unicycle_chained`, map :func:`unicycle_xi_transform`), for which the
+    controller of [Xi 2003] Sec. IV is designed.
     """
     a = _positive("p1", p1)
     b = _positive("p2", p2)
@@ -183,7 +182,7 @@ def unicycle(p1=1.0, p2=1.0):
 
 
 def _unicycle_coordinates(xp):
-    """Seed 002's coordinates ``(theta, x sin - y cos, x cos + y sin)`` and their inverse."""
+    """[Xi 2003]'s coordinates ``(theta, x sin - y cos, x cos + y sin)`` and their inverse."""
     th = xp[2]
     c, s = ca.cos(th), ca.sin(th)
     xc = ca.vertcat(th, xp[0] * s - xp[1] * c, xp[0] * c + xp[1] * s)
@@ -192,11 +191,11 @@ def _unicycle_coordinates(xp):
     return xc, z, ca.vertcat(z[1] * sz + z[2] * cz, -z[1] * cz + z[2] * sz, z[0])
 
 
-def unicycle_seed002_transform(p1=1.0, p2=1.0):
-    """The map of the unicycle into seed 002's chained-like form :func:`unicycle_chained`.
+def unicycle_xi_transform(p1=1.0, p2=1.0):
+    """The map of the unicycle into [Xi 2003]'s chained-like form :func:`unicycle_chained`.
 
     Same coordinates as ``unicycle(p1, p2).transform``; inputs ``(u0, u) = (omega, v)``
-    unchanged, which leaves the skew term ``-p2 x1 u0`` in the model (seed 002 §10.1).
+    unchanged, which leaves the skew term ``-p2 x1 u0`` in the model ([Xi 2003] eq. 21).
     """
     _positive("p1", p1), _positive("p2", p2)
     xp = ca.SX.sym("x", 3)
@@ -209,7 +208,7 @@ def unicycle_seed002_transform(p1=1.0, p2=1.0):
 
 @register("unicycle_chained")
 def unicycle_chained(p1=1.0, p2=1.0):
-    """Chained-like form of the unicycle in seed 002's coordinates (spec §10.1).
+    """Chained-like form of the unicycle in [Xi 2003]'s coordinates (eq. 21).
 
     Parameters
     ----------
@@ -221,7 +220,7 @@ def unicycle_chained(p1=1.0, p2=1.0):
     Model
         ``kind="unicycle_chained"``, states ``(x0, x1, x2)``, inputs ``(u0, u)``, dynamics
         ``x0' = p2 u0``, ``x1' = p2 x2 u0``, ``x2' = p1 u - p2 x1 u0`` (the perturbed chained
-        system (1) of seed 002 with n = 3, ``d0 = d1 = p2``, ``d2 = p1``,
+        system (1) of [Xi 2003] with n = 3, ``d0 = d1 = p2``, ``d2 = p1``,
         ``phi_2 = -p2 x1 u0``). It is the target of ``unicycle(p1, p2).transform``.
 
     Raises

@@ -1,14 +1,14 @@
-"""LTV observer of the chained error system from the output ``y_e = (x1e, x2e)`` (seed 001, eqs. 58-60).
+"""LTV observer of the chained error system from the output ``y_e = (x1e, x2e)`` ([NearOpt], eqs. 58-60).
 
     zhat' = A2(u1d) zhat + B2 v2 + G2(zhat) v1 + F2(x1e, u2d) x1e + L(t) (z1 - zhat1)     (58)
     L(t)  = S_o(t - delta_o, t)^{-1} C2'                                                  (60)
     [S_o]_ij = ∫_{t-delta_o}^{t} beta_mu(s, t)^(i+j-2) / ((i-1)! (j-1)!) ds,   beta_mu(s, t) = ∫_t^s mu
 
 with ``mu = u1d + v1*`` and ``v1*(t) = -sqrt(q1/r1) x1e(t0) exp(-sqrt(q1/r1)(t - t0))``, the
-exact first-subsystem input of every seed-001 law (spec §9, §10.5). Both integrals are
+exact first-subsystem input of every [NearOpt] law (eq. 39 applied to the first subsystem (8)). Both integrals are
 Gauss-Legendre quadratures written symbolically in ``t`` (CasADi), so ``L(t)`` is a
 closed-form expression of ``t``; for ``t < t0 + delta_o`` the window reaches before ``t0``
-and ``mu`` is extrapolated analytically, as the paper's closed form implies (spec §9 [A]).
+and ``mu`` is extrapolated analytically, as the paper's closed form implies (our reading; the text is ambiguous here).
 """
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ def _gauss(n):
 
 
 def mu_expression(problem, t):
-    """``mu(t) = u1d(t) + v1*(t)`` as an SX expression of ``t`` (spec §10.5)."""
+    """``mu(t) = u1d(t) + v1*(t)`` as an SX expression of ``t``."""
     q1, r1 = problem.Q[0, 0], problem.R[0, 0]
     c = math.sqrt(q1 / r1)
     x1e0 = problem.x0[0]
@@ -64,10 +64,10 @@ def ltv_observer(problem, delta=2.0, zhat0=None):
     problem : Problem
         A tracking problem of the ``chained`` model with the group error.
     delta : float
-        The window ``delta_o`` of the Gramian (60) (seed 001 Sec. V: 2).
+        The window ``delta_o`` of the Gramian (60) ([NearOpt] Sec. V: 2).
     zhat0 : array_like, optional
         Initial estimate of ``z = (x2e, ..., xne)``; by default the measured ``x2e(0)``
-        followed by zeros (seed 001 Sec. V: ``(-1, 0, 0)``).
+        followed by zeros ([NearOpt] Sec. V: ``(-1, 0, 0)``).
 
     Returns
     -------

@@ -5,7 +5,7 @@ through pyplot, so building a report changes no global matplotlib state (backend
 figures) of the caller.
 
 Each figure is a :class:`Figure` with a key, a title, a caption saying what to look for,
-the seed figure it reproduces (if any) and the PNG bytes. PNGs carry no software or date
+the source-paper figure it reproduces (if any) and the PNG bytes. PNGs carry no software or date
 metadata, so the same comparison gives byte-identical files.
 """
 from __future__ import annotations
@@ -27,12 +27,13 @@ OPT_STYLE = {"color": "black", "lw": 2.2, "alpha": 0.55, "label": "optimum"}
 
 @dataclass(frozen=True)
 class Figure:
-    """One report figure: ``key`` (file stem), ``title``, ``caption``, ``seed`` and ``png``."""
+    """One report figure: ``key`` (file stem), ``title``, ``caption``, ``source`` (the paper
+    figure it reproduces, e.g. ``"[NearOpt] Fig. 1e"``, or ``""``) and ``png``."""
 
     key: str
     title: str
     caption: str
-    seed: str
+    source: str
     png: bytes
 
 
@@ -233,20 +234,20 @@ def build_figures(comp, eigen, ucc=None):
     p = comp.problem
     colors = _colors(list(comp.laws))
     chained = p.model.kind == "chained" and p.is_tracking
-    seed_err = "seed 001 Fig. 1a/1c, 2a" if chained else ""
+    source_err = "[NearOpt] Fig. 1a/1c, 2a" if chained else ""
     figs = [
         Figure("errors", "Tracking errors against time",
                "Each state of the error system under each law (thin) and along the true optimum "
-               "(thick grey). A law close to optimal follows the grey curve.", seed_err,
+               "(thick grey). A law close to optimal follows the grey curve.", source_err,
                errors_figure(comp, colors)),
         Figure("controls", "Controls against time",
                "The feedback part of the input. Differences here are where a law spends more "
-               "control effort than the optimum.", "seed 001 Fig. 1b/1d" if chained else "",
+               "control effort than the optimum.", "[NearOpt] Fig. 1b/1d" if chained else "",
                controls_figure(comp, colors)),
         Figure("residue", "Optimality residue ||E(t)||²",
                "How far λ = P(t)x is from satisfying the costate equation under each law (zero "
                "along the optimum of the linear problem). Log scale.",
-               "seed 001 Fig. 1e" if chained else "", residue_figure(comp, colors)),
+               "[NearOpt] Fig. 1e" if chained else "", residue_figure(comp, colors)),
         Figure("cost", "Accumulated running cost",
                "Where each law's cost is incurred; the vertical distance to the grey curve at the "
                "end is the gap to the optimum.", "", cost_figure(comp, colors)),
@@ -254,29 +255,29 @@ def build_figures(comp, eigen, ucc=None):
     if p.physical is not None and p.physical.kind == "car_like":
         figs.append(Figure("path", "Path in the plane",
                            "The car's guide point (x_c, y_c) = (x1, x2) under each law, the optimum "
-                           "and the reference (black).", "seed 001 Fig. 1f",
+                           "and the reference (black).", "[NearOpt] Fig. 1f",
                            car_path_figure(comp, colors)))
     if any(r.law.observer is not None for r in comp.laws.values()):
         figs.append(Figure("observer", "Observer error",
                            "Norm of the estimation error of the LTV observer (58)-(60).",
-                           "seed 001 Fig. 2d", observer_figure(comp, colors)))
+                           "[NearOpt] Fig. 2d", observer_figure(comp, colors)))
     if p.physical is not None and p.physical.kind == "ppr":
         name = "backstepping" if "backstepping" in comp.laws else next(iter(comp.laws))
         figs += [
             Figure("ppr_motion", "Motion of the third joint and link",
                    "Snapshots every 0.25 s of joint 3 (circle) and link 3 (to its centre of "
-                   "percussion) under the law, with the reference joint path.", "seed 000 Fig. 2",
+                   "percussion) under the law, with the reference joint path.", "[Aneke 2003] Fig. 2",
                    ppr_snapshots_figure(comp, name)),
             Figure("ppr_mechanical", "Mechanical coordinates and torques",
                    "r_x, r_y, θ and the actuator forces τ_x, τ_y from the feedback map (30).",
-                   "seed 000 Fig. 3", ppr_coordinates_figure(comp, name, True)),
+                   "[Aneke 2003] Fig. 3", ppr_coordinates_figure(comp, name, True)),
             Figure("ppr_chained", "Second-order chained coordinates and inputs",
-                   "x1, x2, x3 and u1, u2 of the chained form (32).", "seed 000 Fig. 4",
+                   "x1, x2, x3 and u1, u2 of the chained form (32).", "[Aneke 2003] Fig. 4",
                    ppr_coordinates_figure(comp, name, False)),
         ]
     figs.append(Figure("riccati", "Eigenvalues of the Riccati solution P(t)",
                        "The weight of the costate parametrisation λ = P(t)x used by the residue "
-                       "(and by the seed-001 laws).", "", riccati_figure(comp, eigen)))
+                       "(and by the [NearOpt] laws).", "", riccati_figure(comp, eigen)))
     if ucc is not None:
         figs.append(Figure("ucc", "Uniform complete controllability",
                            "Smallest and largest eigenvalue of the controllability Gramian of the "

@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from ..analysis import cost_split
+from ..references import cited, format_reference
 
 CSS = """
 body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;max-width:1040px;margin:2em auto;
@@ -23,7 +24,7 @@ th{background:#f3f4f6}td.l,th.l{text-align:left}
 .timestamp{color:#777;font-size:.85em}.bad{color:#b00020;font-weight:600}.ok{color:#046c00;font-weight:600}
 figure{margin:1.4em 0;border:1px solid #e4e4e4;padding:.6em;border-radius:6px}
 figure img{max-width:100%;height:auto;display:block;margin:auto}
-figcaption{font-size:.9em;color:#333;margin-top:.4em}.seed{color:#555;font-style:italic}
+figcaption{font-size:.9em;color:#333;margin-top:.4em}.source{color:#555;font-style:italic}
 code{background:#f5f5f5;padding:0 .2em;border-radius:3px}
 .summary{background:#f7f9fc;border-left:4px solid #3b6fd8;padding:.6em 1em}
 """
@@ -177,17 +178,22 @@ def figures_section(figures):
     items = []
     for k, fig in enumerate(figures, 1):
         data = base64.b64encode(fig.png).decode("ascii")
-        seed = f' <span class="seed">Reproduces {html.escape(fig.seed)}.</span>' if fig.seed else ""
+        source = f' <span class="source">Reproduces {html.escape(fig.source)}.</span>' if fig.source else ""
         items.append(f'<figure id="fig-{fig.key}"><img alt="{html.escape(fig.title)}" '
                      f'src="data:image/png;base64,{data}"><figcaption><b>Figure {k}. '
-                     f"{html.escape(fig.title)}.</b> {html.escape(fig.caption)}{seed}</figcaption></figure>")
+                     f"{html.escape(fig.title)}.</b> {html.escape(fig.caption)}{source}</figcaption></figure>")
     return '<section id="figures"><h2>Figures</h2>' + "".join(items) + "</section>"
 
 
-def notes_section(figures):
-    seeds = [f"<li>{html.escape(f.seed)}: Figure “{html.escape(f.title)}”</li>" for f in figures if f.seed]
+def notes_section(figures, page):
+    """Reproduced figures and the references cited anywhere on ``page``."""
+    sources = [f"<li>{html.escape(f.source)}: Figure “{html.escape(f.title)}”</li>" for f in figures if f.source]
     body = ("<p>Figures of the source papers reproduced here (same quantities, our computation):</p><ul>"
-            + "".join(seeds) + "</ul>") if seeds else "<p>No figure of the source papers applies to this problem.</p>"
+            + "".join(sources) + "</ul>") if sources else "<p>No figure of the source papers applies to this problem.</p>"
+    refs = cited(page + body)
+    if refs:
+        body += ('<h3>References</h3><ul class="references">'
+                 + "".join(f"<li>{html.escape(format_reference(r))}</li>" for r in refs) + "</ul>")
     return '<section id="notes"><h2>Notes</h2>' + body + "</section>"
 
 
@@ -203,20 +209,20 @@ def analysis_section(eigen, ucc):
                  ("verdict", html.escape(ucc.verdict + (f" (λ_min falls from t = {_fmt(ucc.trend_start, 4)})"
                                                         if ucc.trend else "")))]
     return ('<section id="analysis"><h2>Riccati solution and controllability</h2><p>P(t) solves the '
-            "differential Riccati equation of the nominal linear error system (seed 001 eq. 28 for "
+            "differential Riccati equation of the nominal linear error system ([NearOpt] eq. 28 for "
             "the chained form; the linearisation along the reference otherwise). The controllability "
-            "Gramian over sliding windows tests uniform complete controllability (seed 001 Def. 1).</p>"
+            "Gramian over sliding windows tests uniform complete controllability ([NearOpt] Def. 1).</p>"
             + _table(["item", "value"], rows, left=2) + "</section>")
 
 
 def render(comp, figures, gap_times, eigen, ucc, timestamp):
     """The report page as a string."""
     title = f"Optimality comparison — {comp.problem.name}"
+    body = (summary_section(comp, gap_times) + "\n" + problem_section(comp) + "\n"
+            + optimum_section(comp) + "\n" + laws_section(comp) + "\n" + analysis_section(eigen, ucc) + "\n"
+            + figures_section(figures))
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\"><title>{html.escape(title)}</title>"
             f"<style>{CSS}</style></head><body>\n<h1>{html.escape(title)}</h1>\n"
             f'<p class="timestamp" data-timestamp="1">{html.escape(_timing_line(comp, timestamp))}</p>\n'
-            + summary_section(comp, gap_times) + "\n" + problem_section(comp) + "\n"
-            + optimum_section(comp) + "\n" + laws_section(comp) + "\n" + analysis_section(eigen, ucc) + "\n"
-            + figures_section(figures) + "\n"
-            + notes_section(figures) + "\n</body></html>\n")
+            + body + "\n" + notes_section(figures, body) + "\n</body></html>\n")

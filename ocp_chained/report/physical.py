@@ -1,7 +1,7 @@
 """Map error-coordinate trajectories back to the physical plant of a problem.
 
 Model state from the error by the model's inverse error map (``x = x_d * x_e`` for the
-group error, seed 001 §1.4; ``x = x_e + x_d`` otherwise); physical state through the
+group error, [NearOpt] eq. 3; ``x = x_e + x_d`` otherwise); physical state through the
 inverse transform; physical inputs through the inverse input map (e.g. the PPR feedback
 map (30) gives the torques).
 """
