@@ -8,6 +8,7 @@ The public API:
 - :func:`solve_riccati`, :func:`ucc_report`: Riccati solutions, controllability checks.
 - :mod:`ocp_chained.laws`, :func:`simulate`: feedback laws and closed-loop simulation.
 - :func:`compare` -> :class:`Comparison`, :func:`report`: laws against the optimum.
+- :func:`robustness`: a robust law over the ``[uncertainty]`` box, each true plant against its own optimum.
 """
 from importlib.metadata import PackageNotFoundError, version
 
@@ -17,6 +18,7 @@ from .gramians import ucc_report
 from .optimal import OptimalSolution, solve_optimal
 from .problem import Problem, ProblemError, load_problem
 from .report import report
+from .robustness import robustness
 from .resources import builtin_names
 from .riccati import solve_riccati
 from .simulate import Trajectory, simulate
@@ -28,4 +30,4 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 
 __all__ = ["Problem", "ProblemError", "load_problem", "builtin_names", "solve_optimal",
            "OptimalSolution", "solve_riccati", "ucc_report", "laws", "simulate", "Trajectory",
-           "compare", "Comparison", "report", "__version__"]
+           "compare", "Comparison", "report", "robustness", "__version__"]

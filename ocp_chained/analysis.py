@@ -21,8 +21,12 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import cumulative_trapezoid, trapezoid
 
+from .gramians import gramian, nominal_system
+
 __all__ = ["LawMetrics", "residue_function", "residue", "law_metrics", "convergence_rate",
-           "running_cost_history", "cost_split", "gap_time"]
+           "linearisation_controllable",
+           "running_cost_history", "cost_split", "gap_time", "segment_metrics", "window_error",
+           "chattering"]
 
 
 def residue_function(problem, law=None):
@@ -120,6 +124,12 @@ class LawMetrics:
         ``||x(tf)||``.
     rate : float
         Fitted exponential convergence rate of ``||x||`` on the second half.
+    peak_state : float
+        ``max_t ||x(t)||``.
+    peak_input : float
+        ``max_t ||u(t)||`` (on the output grid, which holds a hybrid law's switching times).
+    switch_times : list of float
+        Switching times of a hybrid law (empty otherwise).
     """
 
     cost: float
@@ -129,6 +139,9 @@ class LawMetrics:
     residue0: float
     final_error: float
     rate: float
+    peak_state: float = float("nan")
+    peak_input: float = float("nan")
+    switch_times: list = None
 
     def as_dict(self):
         return dict(self.__dict__)
@@ -141,13 +154,32 @@ def law_metrics(traj, E, optimal_cost=None):
     return LawMetrics(cost=float(traj.cost), gap=gap,
                       residue_l2=float(trapezoid(e2, traj.t)), residue_max=float(e2.max()),
                       residue0=float(e2[0]), final_error=float(np.linalg.norm(traj.x[-1])),
-                      rate=convergence_rate(traj.t, traj.x))
+                      rate=convergence_rate(traj.t, traj.x),
+                      peak_state=float(np.linalg.norm(traj.x, axis=1).max()),
+                      peak_input=float(np.linalg.norm(traj.u, axis=1).max()),
+                      switch_times=list(traj.switch_times))
+
+
+def linearisation_controllable(problem, tol=1e-10):
+    """Whether the nominal linear system behind the residue is controllable on the horizon.
+
+    The controllability Gramian of :func:`~ocp_chained.gramians.nominal_system` over
+    ``[t0, tf]``; ``(controllable, lambda_min / lambda_max)``, controllable when the ratio
+    exceeds ``tol``. Where it is not (e.g. a unicycle linearised at rest: ``y`` cannot be
+    moved), ``lambda = P(t) x`` is no costate model and the residue means nothing.
+    """
+    system = nominal_system(problem, (problem.t0, problem.tf))
+    lam = np.linalg.eigvalsh(gramian(system, problem.t0, problem.tf - problem.t0)[0])
+    ratio = float(max(lam[0], 0.0) / lam[-1]) if lam[-1] > 0 else 0.0
+    return ratio > tol, ratio
 
 
 def running_cost_history(problem, t, x, u):
-    """``1/2 ∫_{t0}^{t} (x'Qx + u'Ru)`` on the grid ``t`` (cumulative trapezoid)."""
-    state, control = cost_split(problem, t, x, u, cumulative=True)
-    return state + control
+    """``∫_{t0}^{t} L(s, x, u) ds`` on the grid ``t`` (cumulative trapezoid; ``L`` is the
+    problem's running cost, :attr:`Problem.lagrange`)."""
+    t = np.asarray(t, dtype=float)
+    L = np.asarray(problem.lagrange.map(t.size)(t.reshape(1, -1), np.asarray(x).T, np.asarray(u).T)).ravel()
+    return np.concatenate([[0.0], np.cumsum(0.5 * np.diff(t) * (L[1:] + L[:-1]))])
 
 
 def cost_split(problem, t, x, u, cumulative=False):
@@ -171,3 +203,60 @@ def gap_time(t, running_cost, t_opt, running_cost_opt, fraction=0.9):
     if excess[-1] <= 0:
         return None
     return float(t[np.argmax(excess >= fraction * excess[-1])])
+
+
+def segment_metrics(t, y, e_peak, segments, band=0.02, window=2.0):
+    """Per-segment settling and residual of an output following constant levels.
+
+    Parameters
+    ----------
+    t : ndarray (K,)
+    y : ndarray (K,)
+        The tracked output (e.g. the ball position ``x3``).
+    e_peak : ndarray (K,)
+        ``max |y - y_r|`` over each output interval (step-level extremes).
+    segments : list of (a, b, level_before, level_after)
+        From :meth:`ocp_chained.signals.OutputReference.segments`.
+    band : float
+        Settling band as a fraction of the step ``|level_after - level_before|``.
+    window : float
+        The residual is ``max |y - y_r|`` over the last ``window`` seconds of each segment.
+
+    Returns
+    -------
+    list of dict
+        ``start, end, level, settling`` (time from ``start`` after which ``|y - level|``
+        stays within the band up to ``end``; ``None`` if it never does, ``0`` without a
+        step), ``residual`` and ``max_error`` (``max |y - y_r|`` on the segment).
+    """
+    t, y, e_peak = np.asarray(t), np.asarray(y), np.asarray(e_peak)
+    out = []
+    for a, b, y0, y1 in segments:
+        sel = (t >= a) & (t <= b)
+        last = sel & (t >= b - window)
+        step = abs(y1 - y0)
+        settling = 0.0 if sel.any() else None  # no samples: the run ended (diverged) before
+        if step > 0 and sel.any():
+            outside = np.abs(y[sel] - y1) > band * step
+            if outside[-1]:
+                settling = None
+            elif outside.any():
+                settling = float(t[sel][np.nonzero(outside)[0][-1] + 1] - a)
+        out.append({"start": float(a), "end": float(b), "level": float(y1), "settling": settling,
+                    "residual": float(e_peak[last].max()) if last.any() else None,
+                    "max_error": float(e_peak[sel].max()) if sel.any() else None})
+    return out
+
+
+def window_error(t, e, e_peak, a, b):
+    """``max |e|`` (step-level, from ``e_peak``) and the rms of ``e`` (samples) on ``[a, b]``."""
+    t = np.asarray(t)
+    sel = (t >= a) & (t <= b)
+    if not sel.any():
+        return None, None
+    return float(np.asarray(e_peak)[sel].max()), float(np.sqrt(np.mean(np.asarray(e)[sel] ** 2)))
+
+
+def chattering(total_variation, duration):
+    """Chattering measure: total variation of ``u`` per second, ``sum |u_k - u_{k-1}| / T``."""
+    return float(total_variation) / float(duration)

@@ -1,7 +1,8 @@
 """The ``ocp-chained`` command line.
 
 Exit status: 0 success; 2 bad input (one line on stderr naming the field, no traceback);
-3 the solver did not converge (results are still written, with the status).
+3 the optimum is not certified: Ipopt did not converge, or the mesh error estimate is above
+the tolerance ("mesh_unresolved"); results are still written, with the status.
 """
 from __future__ import annotations
 
@@ -33,13 +34,13 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: {message} (see --help)")
 
 
-def parse_sets(items):
+def parse_sets(items, option="--set", example="horizon.tf=3"):
     """``["a.b=JSON", ...]`` -> ``{"a.b": value}``; a value that is not JSON is a string."""
     out = {}
     for item in items or []:
         key, sep, text = item.partition("=")
         if not sep or not key.strip():
-            raise UsageError(f"--set {item!r}: expected KEY=VALUE, e.g. horizon.tf=3")
+            raise UsageError(f"{option} {item!r}: expected KEY=VALUE, e.g. {example}")
         try:
             value = json.loads(text)
         except json.JSONDecodeError:
@@ -79,20 +80,32 @@ def _print_summary(sol):
     pmp, m = sol.pmp, sol.mesh
     print(f"{sol.problem}: {sol.status}  cost {sol.cost:.12g}  ({sol.iterations} Ipopt iterations; "
           f"build {sol.build_time:.3f} s, solve {sol.solve_time:.3f} s)")
-    print(f"  mesh: {m['scheme']} degree {m['degree']}, N = {m['N']}")
+    err = sol.mesh_error
+    print(f"  mesh: {m['scheme']} degree {m['degree']}, N = {m['N']}; error estimate "
+          f"{_fmt(err.get('estimate'))} (tolerance {_fmt(err.get('tolerance'))})"
+          + (f"; free final time {sol.tf:.12g}" if sol.pmp.get("free_time_transversality") is not None else ""))
+    if sol.refinement:
+        print(f"  refinement: {len(sol.refinement)} rounds, N = {[r['N'] for r in sol.refinement]}")
     kind = "autonomous" if pmp["autonomous"] else "time-varying, not expected constant"
     print(f"  PMP: H spread {_fmt(pmp['hamiltonian_spread'])} ({kind}), max |dH/du| "
           f"{_fmt(pmp['stationarity_max'])}, max |lam' + dH/dx| {_fmt(pmp['costate_residual_max'])}, "
-          f"transversality {_fmt(pmp['transversality'])}")
+          f"transversality {_fmt(pmp['transversality'])}"
+          + (f", H(T) + dPhi/dT {_fmt(pmp['free_time_transversality'])}"
+             if pmp.get("free_time_transversality") is not None else ""))
+    if pmp.get("constrained_arcs"):
+        print(f"  constrained arcs (excluded from the costate residual): "
+              + ", ".join(f"[{a:.6g}, {b:.6g}]" for a, b in pmp["constrained_arcs"]))
     conv = sol.convergence
     if conv is not None:
         print(f"  mesh convergence: N = {conv['N']}, |J_N - J_2N| = {_fmt(conv['error_estimate'])} "
               f"(relative {_fmt(conv['relative_error_estimate'])}), max state difference "
-              f"{_fmt(conv['state_error_estimate'])}, observed order {_fmt(conv['observed_order'], '.2f')}")
+              f"{_fmt(conv['state_error_estimate'])}, observed order "
+              + (_fmt(conv['observed_order'], '.2f') if conv['observed_order'] is not None
+                 else conv.get('order_verdict', '-')))
     ind = sol.indirect
     if ind is not None:
-        if ind["status"] == "skipped":
-            print(f"  indirect check: skipped ({ind['reason']})")
+        if ind["status"] in ("skipped", "failed"):
+            print(f"  indirect check: {ind['status']} ({ind['reason']})")
         else:
             print(f"  indirect check ({ind['status']}, {ind['nodes']} nodes): relative differences "
                   f"cost {_fmt(ind['cost_rel_diff'])}, x {_fmt(ind['x_rel_diff'])}, "
@@ -103,12 +116,25 @@ def cmd_solve(args):
     problem = load_problem(args.problem, parse_sets(args.set))
     preset = load_preset(args.solver)
     checks = not args.no_checks
+    ipopt = parse_sets(args.ipopt, "--ipopt", "mu_strategy=adaptive")
     sol = solve_optimal(problem, solver=preset, verbose=not args.quiet, convergence=checks,
-                        indirect=checks)
+                        indirect=checks, refine=args.refine, ipopt=ipopt or None,
+                        progress=_progress(args.quiet))
     paths = write_solution(sol, args.out)
     _print_summary(sol)
     print("  wrote " + ", ".join(str(p_) for p_ in paths))
+    _say_unresolved(sol)
     return EXIT_OK if sol.success else EXIT_NOT_CONVERGED
+
+
+def _say_unresolved(sol):
+    """One line on stderr when Ipopt converged but the mesh is too coarse for the solution."""
+    if sol.status == "mesh_unresolved":
+        err = sol.mesh_error
+        a, b = err["worst_interval"]
+        print(f"ocp-chained: mesh_unresolved: the mesh error estimate {err['estimate']:.2e} exceeds the "
+              f"tolerance {err['tolerance']:.1e} (worst on [{a:.6g}, {b:.6g}]); refine the mesh "
+              f"(--refine, or --solver accurate) or raise mesh.N", file=sys.stderr)
 
 
 def _progress(quiet):
@@ -135,6 +161,9 @@ def _comparison(args):
 
 
 def _print_comparison(comp):
+    if hasattr(comp, "table_lines"):  # a sampled-data comparison prints its own table
+        print("\n".join(comp.table_lines()))
+        return
     opt = comp.optimal
     print(f"{comp.problem.name}: optimum {opt.status}, J* = {opt.cost:.10g} "
           f"({opt.iterations} Ipopt iterations, {opt.mesh['scheme']} d = {opt.mesh['degree']}, "
@@ -202,7 +231,8 @@ def build_parser():
     p = sub.add_parser("solve", help="solve a problem by direct collocation (the true optimum)",
                        description="Solve a problem by direct collocation and Ipopt; write "
                                    "solution.json and solution.npz. Exit status 3 (files still "
-                                   "written) when Ipopt does not converge.")
+                                   "written) when Ipopt does not converge or the mesh error "
+                                   "estimate is above the tolerance (mesh_unresolved).")
     _add_problem_args(p)
     p.add_argument("--solver", default="default", metavar="PRESET",
                    help="solver preset: a built-in name (see 'ocp-chained list') or a TOML file "
@@ -212,6 +242,15 @@ def build_parser():
     p.add_argument("--quiet", action="store_true", help="do not show Ipopt's iteration lines")
     p.add_argument("--no-checks", action="store_true",
                    help="skip the mesh-convergence and indirect (TPBVP) cross-checks")
+    refine = p.add_mutually_exclusive_group()
+    refine.add_argument("--refine", dest="refine", action="store_const", const=True, default=None,
+                        help="refine the mesh adaptively until the error estimate meets the preset's "
+                             "tolerance (default: the preset's mesh.refine)")
+    refine.add_argument("--no-refine", dest="refine", action="store_const", const=False,
+                        help="solve on the given mesh only")
+    p.add_argument("--ipopt", action="append", metavar="KEY=VALUE",
+                   help="a further Ipopt option (repeatable), validated by Ipopt, e.g. "
+                        "--ipopt mu_strategy=adaptive")
     p.set_defaults(func=cmd_solve)
     p = sub.add_parser("compare", help="compare feedback laws with the optimum",
                        description="Solve the optimum, simulate each law in closed loop from the same "

@@ -15,14 +15,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis import LawMetrics, law_metrics, residue
+from .analysis import LawMetrics, law_metrics, linearisation_controllable, residue
+from .compare_sampled import compare_sampled
 from .io import atomic_write_json, atomic_write_npz
 from .laws import applicable_laws, law_factory, make_law
+from .models.uncertain import uncertainty_violations
 from .optimal import solve_optimal
 from .riccati import solve_riccati
 from .simulate import Simulator, Trajectory
 
-__all__ = ["Comparison", "LawResult", "compare", "write_comparison"]
+__all__ = ["Comparison", "LawResult", "compare", "uncertainty_warnings", "write_comparison"]
 
 
 @dataclass
@@ -60,6 +62,11 @@ class Comparison:
         Wall-clock seconds of each stage.
     guess_law : str or None
         The law whose trajectory started Ipopt (``None``: the default guess).
+    warnings : list of str
+        Where the true plant lies outside the ``[uncertainty]`` box (the robust laws'
+        guarantee does not cover it).
+    residue_note : str or None
+        Why the optimality residue is not meaningful for this problem, if it is not.
     """
 
     problem: object
@@ -68,6 +75,8 @@ class Comparison:
     riccati: object
     times: dict = field(default_factory=dict)
     guess_law: str | None = None
+    warnings: list = field(default_factory=list)
+    residue_note: str | None = None
 
     def summary(self):
         """The ``comparison.json`` content (the result-folder contract of docs/design.md)."""
@@ -80,6 +89,8 @@ class Comparison:
                         "pmp": dict(opt.pmp), "convergence": opt.convergence,
                         "indirect": opt.indirect, "guess": self.guess_law or "default"},
             "laws": {},
+            "warnings": list(self.warnings),
+            "residue_note": self.residue_note,
         }
         for name, res in self.laws.items():
             entry = res.metrics.as_dict()
@@ -136,7 +147,13 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
     Returns
     -------
     Comparison
+        A :class:`~ocp_chained.compare_sampled.SampledComparison` for a problem with
+        ``[simulation] integrator = "fixed"`` (optimum on its first segment, no residue).
     """
+    if problem.simulation["integrator"] == "fixed":
+        if guess_law is not None:
+            raise ValueError("--guess-law: not used for a sampled-data problem (the optimum is on one segment)")
+        return compare_sampled(problem, laws, solver=solver, progress=progress, checks=checks, **solve_options)
 
     say = progress or (lambda msg: None)
     names = list(applicable_laws(problem) if laws is None else laws)
@@ -169,7 +186,32 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
     times["optimal_s"] = time.perf_counter() - t0
     results = {name: LawResult(law, traj, E, law_metrics(traj, E, optimal.cost))
                for name, (law, traj, E) in runs.items()}
-    return Comparison(problem, optimal, results, riccati, times, guess_law)
+    return Comparison(problem, optimal, results, riccati, times, guess_law,
+                      uncertainty_warnings(problem), _residue_note(problem))
+
+
+def uncertainty_warnings(problem):
+    """Where the true plant lies outside the ``[uncertainty]`` box the robust laws assume."""
+    if problem.uncertainty is None:
+        return []
+    plant = problem.physical if problem.physical is not None else problem.model
+    msgs = uncertainty_violations(plant, problem.uncertainty, problem.t0, problem.tf)
+    if not msgs:
+        return []
+    true = [f"{k}* = {plant.params[k]:g}" for k in problem.uncertainty
+            if isinstance(plant.params.get(k), float)]
+    what = f"p* = ({', '.join(true)})" if true else "the true plant"
+    return [f"the law's guarantee does not cover {what}: " + "; ".join(msgs)]
+
+
+def _residue_note(problem):
+    """Why the residue is meaningless here, or ``None`` (see :func:`linearisation_controllable`)."""
+    ok, ratio = linearisation_controllable(problem)
+    if ok:
+        return None
+    return ("the nominal linearisation is not controllable on the horizon (Gramian "
+            f"lambda_min/lambda_max = {ratio:.2g}), so lambda = P(t) x is no costate model and the "
+            "optimality residue is not meaningful")
 
 
 def _shared(name, riccati):

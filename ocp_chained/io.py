@@ -8,8 +8,12 @@ interrupted run leaves the previous file intact.
 ``build_time_s``, ``solve_time_s``, ``mesh`` {``N``, ``degree``, ``scheme``}, ``pmp``
 {``hamiltonian_spread``, ``stationarity_max``, ``costate_residual_max``, ...}, plus the
 extensions ``solver`` (the settings used), ``convergence`` and ``indirect`` (``null`` when
-the check was not run). ``solution.npz``: ``t``, ``x``, ``u``, ``lam`` (rows are times),
-``mesh_points``.
+the check was not run), ``ipopt_status`` (Ipopt's own status; ``status`` is "optimal" only
+when it converged *and* the mesh error estimate met the tolerance), ``final_time``,
+``mesh_error`` (``estimate``, ``tolerance``, ``refers_to``, ``worst_interval``,
+``bound_violation``) and ``refinement`` (the rounds of adaptive mesh refinement, or
+``null``). ``solution.npz``: ``t``, ``x``, ``u``, ``lam`` (rows are times),
+``mesh_points`` and ``mesh_error`` (the estimate of each mesh interval).
 """
 from __future__ import annotations
 
@@ -95,6 +99,10 @@ def solution_record(solution):
         "solver": dict(solution.settings),
         "convergence": solution.convergence,
         "indirect": solution.indirect,
+        "ipopt_status": solution.ipopt_status,
+        "final_time": solution.tf,
+        "mesh_error": {k: v for k, v in solution.mesh_error.items() if k != "intervals"},
+        "refinement": solution.refinement,
     }
 
 
@@ -109,5 +117,6 @@ def write_solution(solution, out_dir):
     out = Path(out_dir)
     json_path = atomic_write_json(out / SOLUTION_JSON, solution_record(solution))
     npz_path = atomic_write_npz(out / SOLUTION_NPZ, t=solution.t, x=solution.x, u=solution.u,
-                                lam=solution.lam, mesh_points=solution.mesh_points)
+                                lam=solution.lam, mesh_points=solution.mesh_points,
+                                mesh_error=np.asarray(solution.mesh_error.get("intervals", np.zeros(0))))
     return json_path, npz_path

@@ -7,11 +7,19 @@ A preset file has two tables, every key required::
     scheme = "radau"             # "radau" or "legendre" collocation points
     degree = 3                   # 1 .. 9 collocation points per interval
     N = 200                      # number of mesh intervals
+    tolerance = 1e-6             # mesh error estimate an "optimal" status requires
+    refine = false               # adaptive mesh refinement (optimal/mesh.py)
+    max_rounds = 12              # refinement rounds at most
+    max_intervals = 5000         # intervals at most
     [ipopt]
     tol = 1e-10                  # Ipopt's overall NLP error tolerance
     max_iter = 500
     print_level = 0              # 0 .. 12 (5 shows one line per iteration)
     linear_solver = "mumps"
+    # any other Ipopt option, e.g. mu_strategy = "adaptive", validated by Ipopt itself
+
+``tolerance``, ``refine``, ``max_rounds`` and ``max_intervals`` are optional (the defaults
+above). The mesh error estimate is described in :mod:`ocp_chained.optimal.mesh`.
 
 Precedence when solving (:func:`resolve_settings`): the preset, then the problem's own
 ``[mesh]`` table (``--set mesh.N=...`` goes there), then explicit keyword options.
@@ -24,6 +32,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from .ipopt_options import check_ipopt_options
 from .problem import SCHEMES
 from .resources import builtin_names, builtin_path
 
@@ -61,16 +70,41 @@ def _choice(value, field, choices):
     return value
 
 
+def _bool(value, field):
+    if not isinstance(value, bool):
+        raise PresetError(field, f"expected true or false, got {value!r}")
+    return value
+
+
+def _linear_solver(value, field):
+    _choice(value, field, LINEAR_SOLVERS)
+    if value == "mumps":  # built into CasADi's Ipopt
+        return value
+    try:
+        check_ipopt_options({"linear_solver": value}, "")
+    except ValueError:
+        raise PresetError(field, f"linear solver {value!r} is not available in this Ipopt build; "
+                          "'mumps' always is") from None
+    return value
+
+
 # field -> (table, validator)
 _FIELDS = {
     "scheme": ("mesh", lambda v, f: _choice(v, f, SCHEMES)),
     "degree": ("mesh", lambda v, f: _int(v, f, 1, 9)),
-    "N": ("mesh", lambda v, f: _int(v, f, 1)),
+    "N": ("mesh", lambda v, f: _int(v, f, 1, MAX_INTERVALS)),
+    "tolerance": ("mesh", _positive),
+    "refine": ("mesh", _bool),
+    "max_rounds": ("mesh", lambda v, f: _int(v, f, 1, 50)),
+    "max_intervals": ("mesh", lambda v, f: _int(v, f, 2, MAX_INTERVALS)),
     "tol": ("ipopt", _positive),
     "max_iter": ("ipopt", lambda v, f: _int(v, f, 0)),
     "print_level": ("ipopt", lambda v, f: _int(v, f, 0, 12)),
-    "linear_solver": ("ipopt", lambda v, f: _choice(v, f, LINEAR_SOLVERS)),
+    "linear_solver": ("ipopt", _linear_solver),
 }
+_OPTIONAL = {"tolerance": 1e-6, "refine": False, "max_rounds": 12, "max_intervals": 5000}
+MAX_INTERVALS = 100000
+"""Most mesh intervals of any solve (an NLP of that size needs a few GB with degree 3)."""
 
 
 @dataclass(frozen=True)
@@ -87,8 +121,18 @@ class SolverSettings:
         controls of one less.
     N : int
         Number of mesh intervals (ignored when an explicit mesh is given to the solver).
+    tolerance : float
+        The mesh error estimate (:mod:`ocp_chained.optimal.mesh`) that an ``"optimal"``
+        status requires; above it the status is ``"mesh_unresolved"``.
+    refine : bool
+        Refine the mesh adaptively until the estimate meets ``tolerance``.
+    max_rounds, max_intervals : int
+        Limits of the refinement.
     tol, max_iter, print_level, linear_solver
         The Ipopt options of the same names.
+    ipopt : dict
+        Further Ipopt options (validated by Ipopt); ``bound_relax_factor`` is 0 unless
+        given here, so bounds hold exactly in the reported solution.
     name : str
         Preset name (file stem) the settings came from.
     description : str
@@ -103,6 +147,11 @@ class SolverSettings:
     max_iter: int
     print_level: int
     linear_solver: str
+    tolerance: float = 1e-6
+    refine: bool = False
+    max_rounds: int = 12
+    max_intervals: int = 5000
+    ipopt: dict = dataclasses.field(default_factory=dict)
     name: str = "custom"
     description: str = ""
     source: str | None = None
@@ -117,6 +166,16 @@ class SolverSettings:
         for key, value in changes.items():
             if value is None:
                 continue
+            if key == "ipopt":  # further Ipopt options, merged over the present ones
+                try:
+                    extra = check_ipopt_options(value, "ipopt.")
+                except ValueError as exc:
+                    field, _, message = str(exc).partition(": ")
+                    raise PresetError(field, message) from None
+                for name in [k for k in extra if k in _FIELDS]:
+                    clean[name] = _FIELDS[name][1](extra.pop(name), "ipopt." + name)
+                clean["ipopt"] = {**self.ipopt, **extra}
+                continue
             if key not in _FIELDS:
                 raise PresetError(prefix + key, f"unknown solver setting; expected one of {sorted(_FIELDS)}")
             clean[key] = _FIELDS[key][1](value, prefix + key)
@@ -126,10 +185,17 @@ class SolverSettings:
         """Options for ``casadi.nlpsol("ipopt")``: these settings, the exact Hessian, no CasADi
         timing output, and print level at least 5 (one line per iteration) when ``verbose``."""
         level = max(self.print_level, 5) if verbose else self.print_level
+        extra = {f"ipopt.{k}": v for k, v in self.ipopt.items()}
         return {"ipopt.tol": self.tol, "ipopt.max_iter": self.max_iter,
                 "ipopt.print_level": level, "ipopt.linear_solver": self.linear_solver,
+                "ipopt.bound_relax_factor": 0.0, "ipopt.honor_original_bounds": "yes", **extra,
                 "ipopt.hessian_approximation": "exact", "ipopt.sb": "yes",
                 "print_time": False}
+
+    @property
+    def bound_relaxation(self):
+        """Ipopt's ``bound_relax_factor`` in force (0: bounds hold exactly)."""
+        return float(self.ipopt.get("bound_relax_factor", 0.0))
 
     def to_dict(self):
         """Plain dictionary of the settings (for result files)."""
@@ -177,13 +243,22 @@ def load_preset(name_or_path="default"):
             raise PresetError(table, f"missing table [{table}] in preset {path.name}")
         known = [k for k, (t, _) in _FIELDS.items() if t == table]
         for key in section:
-            if key not in known:
+            if key not in known and table == "mesh":
                 raise PresetError(f"{table}.{key}",
                                   f"unknown key in preset {path.name}; expected one of {known}")
         for key in known:
             if key not in section:
+                if key in _OPTIONAL:
+                    continue
                 raise PresetError(f"{table}.{key}", f"missing required key in preset {path.name}")
             values[key] = _FIELDS[key][1](section[key], f"{table}.{key}")
+        if table == "ipopt":
+            try:
+                values["ipopt"] = check_ipopt_options({k: v for k, v in section.items() if k not in known},
+                                                      "ipopt.")
+            except ValueError as exc:
+                field, _, message = str(exc).partition(": ")
+                raise PresetError(field, f"{message} (preset {path.name})") from None
     description = data.get("description", "")
     if not isinstance(description, str):
         raise PresetError("description", "expected a string")
@@ -199,12 +274,15 @@ def resolve_settings(problem, solver="default", **overrides):
     solver : str, path-like or SolverSettings
         A preset name or file, or settings already loaded.
     **overrides
-        Any :class:`SolverSettings` field (``N``, ``degree``, ``scheme``, ``tol``, ...);
-        ``None`` means "not given".
+        Any :class:`SolverSettings` field (``N``, ``degree``, ``scheme``, ``tol``, ``refine``,
+        ...; ``ipopt`` a dict of further Ipopt options); ``None`` means "not given".
 
     Returns
     -------
     SolverSettings
     """
     settings = solver if isinstance(solver, SolverSettings) else load_preset(solver)
-    return settings.replace(prefix="mesh.", **problem.mesh).replace(**overrides)
+    settings = settings.replace(prefix="mesh.", **problem.mesh)
+    if problem.ipopt:
+        settings = settings.replace(ipopt=problem.ipopt)
+    return settings.replace(**overrides)

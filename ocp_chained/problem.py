@@ -22,8 +22,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import expressions
+from . import expressions, signals
+from .ipopt_options import check_ipopt_options
 from .models import get_model, model_factory, model_kinds
+from .models.uncertain import validate_uncertainty
 from .reference import Reference
 from .resources import builtin_names, builtin_path
 
@@ -42,17 +44,28 @@ class ProblemError(ValueError):
 _SCHEMA = {
     "": {"name": False, "description": False, "model": True, "horizon": True,
          "boundary": True, "cost": True, "reference": False, "physical": False,
-         "bounds": False, "mesh": False},
+         "bounds": False, "mesh": False, "uncertainty": False, "output_reference": False,
+         "simulation": False, "constraints": False, "ipopt": False,
+         "guess": False},
     "model": {"kind": True, "params": False, "error": False, "states": False,
               "inputs": False, "dynamics": False, "outputs": False},
     "physical": {"kind": True, "params": False},
-    "horizon": {"t0": False, "tf": True},
-    "boundary": {"x0": False, "plant_x0": False, "xf": False},
-    "cost": {"Q": False, "R": True, "terminal": False},
+    "horizon": {"t0": False, "tf": True, "tf_bounds": False, "tf_guess": False},
+    "boundary": {"x0": False, "plant_x0": False, "xf": False, "terminal": False},
+    "cost": {"Q": False, "R": True, "terminal": False, "time": False, "x_ref": False, "u_ref": False,
+             "lagrange": False, "mayer": False},
+    "constraints": {"path": False, "names": False},
+    "guess": {"x": False, "u": False},
     "reference": {"u": True, "x0": False},
     "bounds": {"u_min": False, "u_max": False, "x_min": False, "x_max": False},
-    "mesh": {"N": False, "degree": False, "scheme": False},
+    "mesh": {"N": False, "degree": False, "scheme": False, "grid": False, "grid_file": False,
+             "refine": False, "tolerance": False, "max_rounds": False, "max_intervals": False},
+    "simulation": {"integrator": False, "h": False, "open_loop_until": False, "output_dt": False,
+                   "divergence_limit": False, "optimum_until": False},
 }
+# [simulation] defaults: the fixed-step sampled-data mode (ocp_chained.sampled)
+SIMULATION_DEFAULTS = {"integrator": "adaptive", "h": 1e-4, "open_loop_until": 0.0, "output_dt": 1e-3,
+                       "divergence_limit": 1e6, "optimum_until": None}
 _CUSTOM_KEYS = ("states", "inputs", "dynamics", "outputs")
 SCHEMES = ("radau", "legendre")
 
@@ -149,6 +162,8 @@ def _check_keys(data, table):
 
 
 def _number(value, field, allow_inf=False):
+    if allow_inf and isinstance(value, str) and value.strip() in ("inf", "+inf", "-inf"):
+        value = float(value)
     if isinstance(value, float) and math.isinf(value) and allow_inf:
         return value
     return expressions.constant(value, field)
@@ -180,6 +195,81 @@ def _weight(value, n, field, definite):
     if not definite and lam < -1e-12 * scale:
         raise ProblemError(field, f"must be positive semidefinite (smallest eigenvalue {lam:.3g})")
     return M
+
+
+def _final_state(value, n):
+    """``boundary.xf``: numbers, or ``"free"`` for a component left free (NaN in the array)."""
+    if not isinstance(value, (list, tuple)):
+        raise ProblemError("boundary.xf", f"expected a list of {n} numbers or \"free\", got {value!r}")
+    if len(value) != n:
+        raise ProblemError("boundary.xf", f"expected {n} entries (the dimension), got {len(value)}")
+    xf = np.array([math.nan if v == "free" else _number(v, f"boundary.xf[{i}]") for i, v in enumerate(value)])
+    return None if np.all(np.isnan(xf)) else xf
+
+
+def _expression_text(value, field):
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return str(value)
+    if not isinstance(value, str):
+        raise ProblemError(field, f"expected an expression string, got {value!r}")
+    return value
+
+
+def _expression_list(value, field):
+    if not isinstance(value, (list, tuple)):
+        raise ProblemError(field, f"expected a list of expression strings, got {value!r}")
+    return [_expression_text(v, f"{field}[{i}]") for i, v in enumerate(value)]
+
+
+def _reference_vector(value, n, field):
+    """``cost.x_ref`` / ``u_ref``: ``n`` numbers or expression strings of ``t``."""
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise ProblemError(field, f"expected a list of {n} numbers or expression strings of t")
+    return [_expression_text(v, f"{field}[{i}]") for i, v in enumerate(value)]
+
+
+def _path_names(value, n):
+    if value is None:
+        return tuple(f"path[{i}]" for i in range(n))
+    if not isinstance(value, (list, tuple)) or len(value) != n or not all(isinstance(v, str) for v in value):
+        raise ProblemError("constraints.names", f"expected a list of {n} names (one per path constraint)")
+    return tuple(value)
+
+
+MAX_GRID = 100000
+"""Most mesh intervals a ``[mesh] grid`` may declare."""
+
+
+def _mesh_grid(grid, grid_file, source):
+    """Normalised mesh breakpoints ``0 = s_0 < ... < s_N = 1`` from ``grid`` or ``grid_file``."""
+    if grid is not None and grid_file is not None:
+        raise ProblemError("mesh.grid", "give mesh.grid or mesh.grid_file, not both")
+    field = "mesh.grid"
+    if grid_file is not None:
+        field = "mesh.grid_file"
+        if not isinstance(grid_file, str):
+            raise ProblemError(field, f"expected a file name, got {grid_file!r}")
+        path = Path(grid_file)
+        if not path.is_absolute() and source is not None:
+            path = Path(source).parent / path
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ProblemError(field, f"cannot read {str(path)!r}: {exc.strerror or exc}") from None
+        try:  # numbers separated by white space or commas; nothing is evaluated
+            grid = [float(v) for v in text.replace(",", " ").split()]
+        except ValueError:
+            raise ProblemError(field, f"{str(path)!r} must hold numbers separated by white space or commas") from None
+    if grid is None:
+        return None
+    if not isinstance(grid, (list, tuple)) or len(grid) < 2:
+        raise ProblemError(field, "expected at least two normalised breakpoints from 0 to 1")
+    if len(grid) > MAX_GRID + 1:
+        raise ProblemError(field, f"at most {MAX_GRID} intervals, got {len(grid) - 1}")
+    s = np.array([_number(v, f"{field}[{i}]") for i, v in enumerate(grid)])
+    if s[0] != 0.0 or s[-1] != 1.0 or np.any(np.diff(s) <= 0):
+        raise ProblemError(field, "breakpoints must increase strictly from 0 to 1 (normalised time)")
+    return s
 
 
 def _factory_params(kind, params, field):
@@ -277,11 +367,23 @@ class Problem:
         Bounds, ``±inf`` where absent.
     mesh : dict
         Overrides of the solver preset's mesh (``N``, ``degree``, ``scheme``).
+    uncertainty : dict or None
+        The ``[uncertainty]`` table, validated: parameter ranges ``[min, max]`` (and growth
+        coefficients) that a robust law may use; the true values stay in ``model.params``
+        (or ``[physical]``), which robust laws never read.
     dynamics : casadi.Function
         ``(t, x, u, xd) -> x'``, the OCP dynamics (``xd`` is the reference state; it has
         zero length for a regulation problem).
     data : dict
         The fully resolved problem, defaults included (what ``ocp-chained show`` prints).
+    output_reference : OutputReference or None
+        ``[output_reference]``: y_r(t) for one state (:mod:`ocp_chained.signals`); the state
+        ``x`` is then the error state (plant state minus ``(y_r, y_r')`` in those entries).
+    simulation : dict
+        ``[simulation]`` with defaults (``integrator`` "adaptive" or "fixed", ``h``,
+        ``open_loop_until``, ``output_dt``, ``divergence_limit``, ``optimum_until``).
+    source_data : dict
+        The problem dictionary as given (overrides applied), e.g. to re-load it on another horizon.
     """
 
     def __init__(self, data, name="problem", source=None):
@@ -297,7 +399,8 @@ class Problem:
 
     def _validate(self, data):
         _check_keys(data, "")
-        for table in ("model", "horizon", "boundary", "cost", "reference", "physical", "bounds", "mesh"):
+        for table in ("model", "horizon", "boundary", "cost", "reference", "physical", "bounds", "mesh",
+                      "constraints", "guess"):
             if table in data:
                 _check_keys(data[table], table)
         self.model = _build_model(data["model"], "model")
@@ -311,11 +414,7 @@ class Problem:
                                    f"into the {self.model.kind!r} model of dimension {self.model.nx}")
         nx, nu = self.model.nx, self.model.nu
 
-        h = data["horizon"]
-        self.t0 = _number(h.get("t0", 0.0), "horizon.t0")
-        self.tf = _number(h["tf"], "horizon.tf")
-        if not self.tf > self.t0:
-            raise ProblemError("horizon.tf", f"must be greater than horizon.t0 = {self.t0:g}, got {self.tf:g}")
+        self._horizon(data["horizon"], tracking="reference" in data)
 
         self.reference = None
         self.error = None
@@ -349,11 +448,12 @@ class Problem:
             self.x0 = np.array(emap(xp0, self.reference.x0)).ravel()
         else:
             self.x0 = _vector(b["x0"], nx, "boundary.x0")
-        self.xf = _vector(b["xf"], nx, "boundary.xf") if "xf" in b else None
+        self.xf = _final_state(b["xf"], nx) if "xf" in b else None
+        self._terminal_texts = _expression_list(b.get("terminal", []), "boundary.terminal")
 
         c = data["cost"]
         self.Q = _weight(c.get("Q", [0.0] * nx), nx, "cost.Q", definite=False)
-        self.R = _weight(c["R"], nu, "cost.R", definite=True)
+        self.R = _weight(c["R"], nu, "cost.R", definite=False)
         term = c.get("terminal", "none")
         if isinstance(term, str):
             if term not in ("none", "riccati"):
@@ -364,8 +464,26 @@ class Problem:
                 raise ProblemError("cost.terminal", "\"riccati\" needs a tracking problem")
         else:
             self.terminal, self.S = "matrix", _weight(term, nx, "cost.terminal", definite=False)
-        if self.xf is not None and self.terminal != "none":
-            raise ProblemError("cost.terminal", "a fixed final state (boundary.xf) takes no terminal cost")
+        self.time_weight = _number(c.get("time", 0.0), "cost.time")
+        if self.time_weight < 0:
+            raise ProblemError("cost.time", f"must be >= 0 (a weight on the final time), got {self.time_weight:g}")
+        if self.time_weight and not self.free_time:
+            raise ProblemError("cost.time", "only a free final time (horizon.tf = \"free\") takes a time weight")
+        self._ref_texts = {key: _reference_vector(c[key], n, f"cost.{key}")
+                           for key, n in (("x_ref", nx), ("u_ref", nu)) if key in c}
+        self._lagrange_text = _expression_text(c["lagrange"], "cost.lagrange") if "lagrange" in c else None
+        self._mayer_text = _expression_text(c["mayer"], "cost.mayer") if "mayer" in c else None
+        if self.is_tracking and (self._ref_texts or self._lagrange_text or self._mayer_text):
+            key = next(k for k in ("x_ref", "u_ref", "lagrange", "mayer") if k in c)
+            raise ProblemError(f"cost.{key}", "a tracking problem's cost is quadratic in the error; "
+                               "general costs are for problems without [reference]")
+        con = data.get("constraints", {})
+        self._path_texts = _expression_list(con.get("path", []), "constraints.path")
+        self.path_names = _path_names(con.get("names"), len(self._path_texts))
+        gs = data.get("guess", {})
+        self._guess_texts = {key: _reference_vector(gs[key], n, f"guess.{key}")
+                             for key, n in (("x", nx), ("u", nu)) if key in gs}
+        self.guess_keys = tuple(self._guess_texts)
 
         bd = data.get("bounds", {})
         self.u_min = _vector(bd.get("u_min", [-math.inf] * nu), nu, "bounds.u_min", allow_inf=True)
@@ -373,11 +491,19 @@ class Problem:
         self.x_min = _vector(bd.get("x_min", [-math.inf] * nx), nx, "bounds.x_min", allow_inf=True)
         self.x_max = _vector(bd.get("x_max", [math.inf] * nx), nx, "bounds.x_max", allow_inf=True)
         for lo, hi, key in ((self.u_min, self.u_max, "u"), (self.x_min, self.x_max, "x")):
+            if np.any(lo == math.inf) or np.any(hi == -math.inf):  # only "no bound" is infinite
+                bad = f"{key}_min" if np.any(lo == math.inf) else f"{key}_max"
+                raise ProblemError(f"bounds.{bad}", "an infinite bound means \"no bound\": -inf for a "
+                                   "lower bound, inf for an upper bound")
             if np.any(lo > hi):
                 raise ProblemError(f"bounds.{key}_max", f"must be >= bounds.{key}_min entrywise")
         for vec, key in ((self.x0, "x0"), (self.xf, "xf")):
             if vec is not None and (np.any(vec < self.x_min) or np.any(vec > self.x_max)):
                 raise ProblemError(f"boundary.{key}", "lies outside bounds.x_min/x_max")
+        if np.linalg.eigvalsh(self.R).min() <= 1e-12 * max(1.0, np.abs(self.R).max()) and \
+                not (np.all(np.isfinite(self.u_min)) and np.all(np.isfinite(self.u_max))):
+            raise ProblemError("cost.R", "must be positive definite unless every input is bounded "
+                               "(finite bounds.u_min and bounds.u_max)")
 
         self.mesh = dict(data.get("mesh", {}))
         if "N" in self.mesh and (not isinstance(self.mesh["N"], int) or isinstance(self.mesh["N"], bool)
@@ -389,8 +515,29 @@ class Problem:
             raise ProblemError("mesh.degree", f"expected an integer from 1 to 9, got {self.mesh['degree']!r}")
         if "scheme" in self.mesh and self.mesh["scheme"] not in SCHEMES:
             raise ProblemError("mesh.scheme", f"expected one of {list(SCHEMES)}, got {self.mesh['scheme']!r}")
+        self.grid = _mesh_grid(self.mesh.pop("grid", None), self.mesh.pop("grid_file", None), self.source)
+        self.ipopt = check_ipopt_options(data.get("ipopt", {}), "ipopt.")
+
+        # [uncertainty]: the parameter box a robust law may use (the truth stays in the plant)
+        self.uncertainty = None
+        self.input_data = copy.deepcopy(data)  # as given: re-loadable with other true values
+        if "uncertainty" in data:
+            plant = self.physical if self.physical is not None else self.model
+            self.uncertainty = validate_uncertainty(plant, data["uncertainty"])
+
+        # [output_reference]: y_r(t) for one state; the OCP state is then the error state
+        self.output_reference = None
+        if "output_reference" in data:
+            if self.reference is not None:
+                raise ProblemError("output_reference", "a problem takes [reference] or [output_reference], not both")
+            if not isinstance(data["output_reference"], dict):
+                raise ProblemError("output_reference", "expected a table")
+            self.output_reference = signals.validate(data["output_reference"], self.model)
+        self.simulation = self._simulation(data.get("simulation", {}))
+        self.source_data = copy.deepcopy(data)
 
         self.dynamics = self._build_dynamics()
+        self._build_cost()
         self.data = self._resolved(data)
 
     # -- symbolic pieces -------------------------------------------------------------------
@@ -432,16 +579,132 @@ class Problem:
         x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", self.nu)
         xd = ca.SX.sym("xd", self.nxd)
-        if self.reference is None:
+        if self.output_reference is not None:  # error state x = plant state - offset(t)
+            off, off_dot = self.output_reference.offset(t)
+            rhs = self.model.f(t, x + off, u) - off_dot
+        elif self.reference is None:
             rhs = self.model.f(t, x, u)
         else:
             rhs = self.model.error_system(self.error)(t, x, u, xd, self.reference.ud_sx(t))
         self._uses_xd = self.nxd > 0 and bool(ca.depends_on(rhs, xd))
         return ca.Function("f", [t, x, u, xd], [rhs], ["t", "x", "u", "xd"], ["xdot"])
 
-    def running_cost(self, x, u):
-        """``1/2 (x'Qx + u'Ru)`` for casadi or numpy column vectors."""
-        return 0.5 * (ca.bilin(ca.DM(self.Q), x, x) + ca.bilin(ca.DM(self.R), u, u))
+    def _horizon(self, h, tracking):
+        """``[horizon]``: ``t0``, and ``tf`` a number or ``"free"`` with ``tf_bounds``/``tf_guess``."""
+        self.t0 = _number(h.get("t0", 0.0), "horizon.t0")
+        self.free_time = h["tf"] == "free"
+        self.tf_bounds = None
+        if not self.free_time:
+            for key in ("tf_bounds", "tf_guess"):
+                if key in h:
+                    raise ProblemError(f"horizon.{key}", "only a free final time (horizon.tf = \"free\") takes this key")
+            self.tf = _number(h["tf"], "horizon.tf")
+            if not self.tf > self.t0:
+                raise ProblemError("horizon.tf", f"must be greater than horizon.t0 = {self.t0:g}, got {self.tf:g}")
+            return
+        if tracking:
+            raise ProblemError("horizon.tf", "a free final time needs a problem without [reference] "
+                               "(the reference is sampled on a fixed horizon)")
+        if "tf_bounds" not in h:
+            raise ProblemError("horizon.tf_bounds", "a free final time needs bounds [lo, hi] with t0 < lo < hi")
+        lo, hi = _vector(h["tf_bounds"], 2, "horizon.tf_bounds")
+        if not self.t0 < lo < hi:
+            raise ProblemError("horizon.tf_bounds", f"expected [lo, hi] with t0 = {self.t0:g} < lo < hi, "
+                               f"got [{lo:g}, {hi:g}]")
+        self.tf_bounds = (float(lo), float(hi))
+        self.tf = _number(h["tf_guess"], "horizon.tf_guess") if "tf_guess" in h else 0.5 * (lo + hi)
+        if not lo <= self.tf <= hi:
+            raise ProblemError("horizon.tf_guess", f"must lie in horizon.tf_bounds [{lo:g}, {hi:g}], got {self.tf:g}")
+
+    def _build_cost(self):
+        """CasADi Functions of the cost, terminal and path constraints (built once)."""
+        nx, nu = self.nx, self.nu
+        t, T = ca.SX.sym("t"), ca.SX.sym("T")
+        x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+        consts = {k: ca.SX(v) for k, v in self.model.params.items()
+                  if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        names = {**consts, **{n: x[i] for i, n in enumerate(self.state_names)},
+                 **{n: u[i] for i, n in enumerate(self.input_names)}}
+        clash = {"t"} & set(names)
+        if clash:
+            raise ProblemError("model", "a state, input or parameter named 't' clashes with time in cost expressions")
+        symbols = {"t": t, **names}
+        refs = {key: expressions.compile_expressions(texts, {"t": t, **consts}, f"cost.{key}")
+                for key, texts in self._ref_texts.items()}
+        ex = x - refs["x_ref"] if "x_ref" in refs else x
+        eu = u - refs["u_ref"] if "u_ref" in refs else u
+        L = 0.5 * (ca.bilin(ca.DM(self.Q), ex, ex) + ca.bilin(ca.DM(self.R), eu, eu))
+        self.general_lagrange = self._lagrange_text is not None
+        if self.general_lagrange:
+            L = L + expressions.compile_expression(self._lagrange_text, symbols, "cost.lagrange")
+        self.lagrange = ca.Function("L", [t, x, u], [L], ["t", "x", "u"], ["L"])
+        end = {"t": T, **{n: x[i] for i, n in enumerate(self.state_names)}, **consts}
+        self.mayer = None
+        if self._mayer_text is not None:
+            phi = expressions.compile_expression(self._mayer_text, end, "cost.mayer")
+            self.mayer = ca.Function("mayer", [T, x], [phi], ["T", "x"], ["phi"])
+        self.terminal_constraints = None
+        if self._terminal_texts:
+            h = expressions.compile_expressions(self._terminal_texts, end, "boundary.terminal")
+            self.terminal_constraints = ca.Function("terminal", [T, x], [h], ["T", "x"], ["h"])
+        self.guess = None
+        if self._guess_texts:  # initial guess of the solver, expressions of s = (t - t0)/(tf - t0)
+            sn = ca.SX.sym("s")
+            parts = {key: expressions.compile_expressions(texts, {"s": sn, **consts}, f"guess.{key}")
+                     for key, texts in self._guess_texts.items()}
+            self.guess = ca.Function("guess", [sn], [parts.get("x", ca.SX(0, 1)), parts.get("u", ca.SX(0, 1))],
+                                     ["s"], ["x", "u"])
+        self.path = None
+        if self._path_texts:
+            g = expressions.compile_expressions(self._path_texts, symbols, "constraints.path")
+            self.path = ca.Function("path", [t, x, u], [g], ["t", "x", "u"], ["g"])
+
+    @property
+    def is_classic(self):
+        """Whether the problem is the quadratic-cost, fixed-horizon form of the papers' eq. 4
+        (no free time, partly free final state, general cost, terminal or path constraints)."""
+        partial = self.xf is not None and bool(np.any(np.isnan(self.xf)))
+        return not (self.free_time or partial or self._ref_texts or self.general_lagrange
+                    or self.mayer is not None or self.terminal_constraints is not None or self.path is not None)
+
+    def _simulation(self, table):
+        """The ``[simulation]`` table with defaults (:data:`SIMULATION_DEFAULTS`), validated."""
+        _check_keys(table, "simulation")
+        sim = dict(SIMULATION_DEFAULTS)
+        sim.update(table)
+        if sim["integrator"] not in ("adaptive", "fixed"):
+            raise ProblemError("simulation.integrator", f"expected \"adaptive\" or \"fixed\", got {sim['integrator']!r}")
+        if sim["integrator"] == "adaptive":
+            extra = [k for k in table if k != "integrator"]
+            if extra:
+                raise ProblemError(f"simulation.{extra[0]}", "only the fixed-step integrator takes this key")
+            return sim
+        span = self.tf - self.t0
+        for key in ("h", "open_loop_until", "divergence_limit"):
+            sim[key] = _number(sim[key], f"simulation.{key}")
+        if not sim["h"] > 0:
+            raise ProblemError("simulation.h", f"must be > 0, got {sim['h']:g}")
+        if sim["h"] > span / 10:
+            raise ProblemError("simulation.h", f"must be at most a tenth of the horizon ({span / 10:g}), got {sim['h']:g}")
+        if not 0 <= sim["open_loop_until"] - self.t0 < span:
+            raise ProblemError("simulation.open_loop_until", f"expected a time in [t0, tf), got {sim['open_loop_until']:g}")
+        if not sim["divergence_limit"] > 0:
+            raise ProblemError("simulation.divergence_limit", f"must be > 0, got {sim['divergence_limit']:g}")
+        sim["output_dt"] = _number(sim["output_dt"], "simulation.output_dt")
+        if not 0 < sim["output_dt"] <= span / 10:
+            raise ProblemError("simulation.output_dt", f"expected a time in (0, {span / 10:g}], got {sim['output_dt']:g}")
+        if sim["optimum_until"] is not None:
+            sim["optimum_until"] = _number(sim["optimum_until"], "simulation.optimum_until")
+            if not self.t0 < sim["optimum_until"] <= self.tf:
+                raise ProblemError("simulation.optimum_until", f"expected a time in (t0, tf], got {sim['optimum_until']:g}")
+        if abs(round(span / sim["h"]) * sim["h"] - span) > 1e-9 * span:
+            raise ProblemError("simulation.h", f"must divide the horizon {span:g} into whole steps, got {sim['h']:g}")
+        return sim
+
+    def running_cost(self, x, u, t=0.0):
+        """The running cost ``L(t, x, u)``: ``1/2 (x - x_ref)'Q(x - x_ref) + 1/2 (u - u_ref)'R(u - u_ref)``
+        plus ``cost.lagrange``, for casadi or numpy column vectors (:attr:`lagrange`)."""
+        return self.lagrange(t, x, u)
 
     def terminal_weight(self):
         """The terminal weight ``S`` as an array, or ``None`` without terminal cost.
@@ -472,16 +735,36 @@ class Problem:
             m["error"] = self.error
         m["states"] = list(self.model.states)
         m["inputs"] = list(self.model.inputs)
-        out["horizon"] = {"t0": self.t0, "tf": self.tf}
+        out["horizon"] = {"t0": self.t0, "tf": self.tf} if not self.free_time else \
+            {"t0": self.t0, "tf": "free", "tf_bounds": list(self.tf_bounds), "tf_guess": self.tf}
         out["boundary"] = {"x0": self.x0.tolist()} | (
-            {"xf": self.xf.tolist()} if self.xf is not None else {})
+            {"xf": ["free" if np.isnan(v) else v for v in self.xf.tolist()]} if self.xf is not None else {}) | (
+            {"terminal": list(self._terminal_texts)} if self._terminal_texts else {})
         out["cost"] = {"Q": self.Q.tolist(), "R": self.R.tolist(),
                        "terminal": self.S.tolist() if self.S is not None else self.terminal}
+        out["cost"].update({k: v for k, v in self._ref_texts.items()})
+        for key, text in (("lagrange", self._lagrange_text), ("mayer", self._mayer_text)):
+            if text is not None:
+                out["cost"][key] = text
+        if self.time_weight:
+            out["cost"]["time"] = self.time_weight
+        if self._path_texts:
+            out["constraints"] = {"path": list(self._path_texts), "names": list(self.path_names)}
         if self.reference is not None:
             out["reference"] = {"u": list(self.reference.u_exprs), "x0": self.reference.x0.tolist()}
         out["bounds"] = {k: [v if np.isfinite(v) else str(v) for v in getattr(self, k).tolist()]
                          for k in ("u_min", "u_max", "x_min", "x_max")}
-        out["mesh"] = self.mesh
+        out["mesh"] = dict(self.mesh) | ({"grid": self.grid.tolist()} if self.grid is not None else {})
+        if self.ipopt:
+            out["ipopt"] = dict(self.ipopt)
+        if self.uncertainty is not None:
+            out["uncertainty"] = self.uncertainty
+        if self.output_reference is not None:
+            r = self.output_reference
+            out["output_reference"] = {"state": self.model.states[r.state], "rate": self.model.states[r.rate],
+                                       "type": r.kind, **r.params}
+        if "simulation" in data:
+            out["simulation"] = dict(self.simulation)
         return out
 
     def to_json(self):

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .laws.hybrid import HybridLaw
+
 __all__ = ["Simulator", "Trajectory", "simulate"]
 
 
@@ -44,6 +46,11 @@ class Trajectory:
         ``"model"`` or ``"physical"``.
     status : str
         ``"ok"`` or the integrator's failure message.
+    switch_times : tuple of float
+        Switching times of a hybrid law (:class:`~ocp_chained.laws.HybridLaw`), located
+        exactly (the integration stops there); empty for other laws.
+    modes : tuple of str
+        The hybrid law's modes in the order they were active.
     """
 
     law: str
@@ -57,6 +64,8 @@ class Trajectory:
     xp: np.ndarray | None = None
     coordinates: str = "model"
     status: str = "ok"
+    switch_times: tuple = ()
+    modes: tuple = ()
 
 
 class Simulator:
@@ -84,6 +93,11 @@ class Simulator:
             raise ValueError(f"coordinates: problem {problem.name!r} has no [physical] plant")
         self.problem, self.law, self.coordinates = problem, law, coordinates
         self.rtol, self.atol = float(rtol), float(atol)
+        self._sampled = None
+        if problem.simulation["integrator"] == "fixed":  # [simulation]: the sampled-data loop
+            from .sampled import SampledSimulator  # (it builds on Trajectory, defined here)
+            self._sampled = SampledSimulator(problem, law)
+            return
         p = problem
         nh = law.nxhat
         physical = coordinates == "physical"
@@ -96,23 +110,28 @@ class Simulator:
         xh = ca.SX.sym("xhat", nh)
         xd = ca.SX.sym("xd", nxd)
         x = self._error_state(t, q, xd)
-        u = law.fn(t, x, xh, xd)
-        if physical:
-            ud = p.reference.ud_sx(t) if p.is_tracking else 0
-            w = plant.transform.input_inv(q, ud + u)
-            qdot = plant.f(t, q, w)
-        else:
-            qdot = p.dynamics(t, q, u, xd)
-        parts = [qdot]
-        if nh:
-            parts.append(law.observer.f(t, xh, x, u))
-        if nxd:
-            parts.append(p.reference.model.f(t, xd, p.reference.ud_sx(t)))
-        parts.append(p.running_cost(x, u))
         s = ca.vertcat(q, xh, xd, ca.SX.sym("J"))
         self._sizes = (nq, nh, nxd)
-        self._ode = {"t": t, "x": s, "ode": ca.vertcat(*parts)}
-        self._outputs = ca.Function("outputs", [t, s], [x, u], ["t", "s"], ["x", "u"])
+        # one closed loop per mode of a hybrid law (HybridLaw); None: the law's single fn
+        fns = law.modes if isinstance(law, HybridLaw) else {None: law.fn}
+        self._loops = {}
+        for mode, fn in fns.items():
+            u = fn(t, x, xh, xd)
+            if physical:
+                ud = p.reference.ud_sx(t) if p.is_tracking else 0
+                w = plant.transform.input_inv(q, ud + u)
+                qdot = plant.f(t, q, w)
+            else:
+                qdot = p.dynamics(t, q, u, xd)
+            parts = [qdot]
+            if nh:
+                parts.append(law.observer.f(t, xh, x, u))
+            if nxd:
+                parts.append(p.reference.model.f(t, xd, p.reference.ud_sx(t)))
+            parts.append(p.running_cost(x, u, t))
+            self._loops[mode] = ({"t": t, "x": s, "ode": ca.vertcat(*parts)},
+                                 ca.Function("outputs", [t, s], [x, u], ["t", "s"], ["x", "u"]))
+        self._ode, self._outputs = self._loops.get(None, (None, None))
         self._integrators = {}
 
     def _error_state(self, t, q, xd):
@@ -124,13 +143,53 @@ class Simulator:
             return xc
         return p.model.error_map(p.error)(xc, xd)
 
-    def _integrator(self, grid):
-        key = (grid[0], grid[-1], grid.size, hash(grid.tobytes()))
+    def _integrator(self, grid, mode=None):
+        key = (grid[0], grid[-1], grid.size, hash(grid.tobytes()), mode)
         if key not in self._integrators:
             opts = {"reltol": self.rtol, "abstol": self.atol, "max_num_steps": 200000}
-            self._integrators[key] = ca.integrator("closed_loop", "cvodes", self._ode, grid[0],
-                                                   grid[1:], opts)
+            self._integrators[key] = ca.integrator("closed_loop", "cvodes", self._loops[mode][0],
+                                                   grid[0], grid[1:], opts)
         return self._integrators[key]
+
+    def _run_modes(self, grid, s0, plan):
+        """Integrate a hybrid law mode by mode, stopping exactly at each switching time.
+
+        Returns the states on ``grid`` and, per grid point, the active mode (a switch at
+        ``t_s`` applies from ``t_s`` on). Raises RuntimeError naming the mode and interval.
+        """
+        S = np.full((grid.size, s0.size), np.nan)
+        S[0] = s0
+        active = [(m, a) for m, a in plan if a < grid[-1]]
+        mode_at = np.empty(grid.size, dtype=object)
+        state = s0
+        for k, (mode, a) in enumerate(active):
+            b = active[k + 1][1] if k + 1 < len(active) else grid[-1]
+            mode_at[grid >= a] = mode
+            inside = (grid > a) & (grid <= b)
+            tout = grid[inside]
+            seg = np.r_[a, tout] if tout.size and tout[-1] == b else np.r_[a, tout, b]
+            try:
+                out = np.array(self._integrator(seg, mode)(x0=state)["xf"])
+            except RuntimeError as exc:
+                good, bad = self._failure_interval(seg, mode, state)
+                raise RuntimeError(f"in mode {mode} between t = {good:.6g} and t = {bad:.6g} "
+                                   f"(the mode ran on [{a:.6g}, {b:.6g}]): {exc}") from None
+            S[inside] = out[:, :tout.size].T
+            state = out[:, -1]
+        return S, mode_at
+
+    def _failure_interval(self, seg, mode, state):
+        """Output times ``(last reached, first not reached)`` of a failed integration on ``seg``
+        (bisection over the output grid; the law diverged or met a singular surface there)."""
+        lo, hi = 0, seg.size - 1
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            try:
+                self._integrator(np.array([seg[0], seg[mid]]), mode)(x0=state)
+                lo = mid
+            except RuntimeError:
+                hi = mid
+        return float(seg[lo]), float(seg[hi])
 
     def run(self, x0=None, t=None, n_points=2001, xhat0=None, plant_x0=None):
         """Integrate the closed loop.
@@ -152,7 +211,11 @@ class Simulator:
         Returns
         -------
         Trajectory
+            A :class:`~ocp_chained.sampled.SampledTrajectory` on the sampled-data grid
+            (``t``, ``n_points`` unused) for a problem with ``[simulation] integrator = "fixed"``.
         """
+        if self._sampled is not None:
+            return self._sampled.run(x0=x0, xhat0=xhat0)
         p = self.problem
         grid = np.linspace(p.t0, p.tf, int(n_points)) if t is None else np.asarray(t, dtype=float)
         if grid.ndim != 1 or grid.size < 2 or np.any(np.diff(grid) <= 0):
@@ -167,23 +230,41 @@ class Simulator:
         h0 = np.zeros(0) if not nh else (self.law.observer.x0 if xhat0 is None else np.asarray(xhat0))
         s0 = np.concatenate([q0, h0, xd0, [0.0]])
         status = "ok"
+        plan = self.law.segments(grid[0], x0) if isinstance(self.law, HybridLaw) else None
+        if plan is not None:  # the switching times join the output grid (the jump is seen)
+            grid = np.union1d(grid, [a for _, a in plan[1:] if a < grid[-1]])
+        mode_at = None
         try:
-            out = np.array(self._integrator(grid)(x0=s0)["xf"])
-            S = np.hstack([s0[:, None], out]).T
+            if plan is None:
+                out = np.array(self._integrator(grid)(x0=s0)["xf"])
+                S = np.hstack([s0[:, None], out]).T
+            else:
+                S, mode_at = self._run_modes(grid, s0, plan)
         except RuntimeError as exc:
             status = f"integration failed: {' '.join(str(exc).split())[:200]}"
             S = np.full((grid.size, s0.size), np.nan)
             S[0] = s0
-        X, U = self._outputs.map(grid.size)(grid.reshape(1, -1), S.T)
-        X, U = np.array(X).T, np.array(U).T
+        if mode_at is None:
+            X, U = self._outputs.map(grid.size)(grid.reshape(1, -1), S.T) if plan is None else \
+                self._loops[plan[0][0]][1].map(grid.size)(grid.reshape(1, -1), S.T)
+            X, U = np.array(X).T, np.array(U).T
+        else:
+            X, U = np.empty((grid.size, p.nx)), np.empty((grid.size, p.nu))
+            for mode in dict.fromkeys(mode_at):
+                sel = mode_at == mode
+                Xm, Um = self._loops[mode][1].map(int(sel.sum()))(grid[sel].reshape(1, -1), S[sel].T)
+                X[sel], U[sel] = np.array(Xm).T, np.array(Um).T
         J = S[:, -1]
         Sw = p.terminal_weight()
         cost = float(J[-1] + (0.5 * X[-1] @ Sw @ X[-1] if Sw is not None else 0.0))
         xd = S[:, nq + nh:nq + nh + nxd]
+        switches = tuple(float(a) for _, a in (plan or [])[1:] if a < grid[-1])
         return Trajectory(law=self.law.name, t=grid, x=X, u=U, xhat=S[:, nq:nq + nh], xd=xd,
                           running_cost=J, cost=cost,
                           xp=S[:, :nq] if self.coordinates == "physical" else None,
-                          coordinates=self.coordinates, status=status)
+                          coordinates=self.coordinates, status=status,
+                          switch_times=switches,
+                          modes=tuple(m for m, a in (plan or []) if a < grid[-1]))
 
     def _plant_initial(self, x0, xd0):
         """Physical state mapping to the error ``x0``: invert the error, then the transform."""

@@ -18,12 +18,15 @@ def run(*args, cwd=None):
     return proc.returncode, proc.stdout, proc.stderr
 
 
-def test_list_shows_the_four_problems_and_presets():
+def test_list_shows_every_built_in_problem_and_preset():
     code, out, _ = run("list")
     assert code == 0
     rows = [line.split()[:2] for line in out.splitlines()]
     problems = sorted(name for kind, name in rows if kind == "problem")
-    assert problems == ["car_tracking", "chained_steering", "double_integrator_lqr", "ppr_tracking"]
+    shipped = sorted(p.stem for p in (Path(__file__).parent.parent / "problems").glob("*.toml"))
+    assert problems == shipped
+    assert {"car_tracking", "chained_steering", "double_integrator_lqr", "ppr_tracking",
+            "hypersensitive", "brachistochrone"} <= set(problems)
     assert {"default", "accurate", "fast"} <= {name for kind, name in rows if kind == "preset"}
 
 

@@ -42,7 +42,7 @@ def test_solve_writes_the_contract_files(tmp_path, capsys):
 
 
 def test_progress_lines_unless_quiet(tmp_path, capsys):
-    code, out, _ = run(["solve", "double_integrator_lqr", "--set", "mesh.N=20", "--no-checks",
+    code, out, _ = run(["solve", "double_integrator_lqr", "--set", "mesh.N=40", "--no-checks",
                         "--out", str(tmp_path)], capsys)
     assert code == 0
     assert "iter" in out and "inf_pr" in out
@@ -58,12 +58,18 @@ def test_solver_preset_by_name_and_path(tmp_path, capsys):
     assert data["mesh"] == {"N": 50, "degree": 2, "scheme": "radau"}  # problem's N over preset's
     assert data["solver"]["name"] == "fast" and data["solver"]["tol"] == 1e-7
     preset = tmp_path / "mine.toml"
-    preset.write_text('[mesh]\nscheme = "legendre"\ndegree = 2\nN = 10\n'
-                      '[ipopt]\ntol = 1e-10\nmax_iter = 100\nprint_level = 0\nlinear_solver = "mumps"\n')
+    preset.write_text('[mesh]\nscheme = "legendre"\ndegree = 2\nN = 10\nrefine = true\ntolerance = 1e-7\n'
+                      '[ipopt]\ntol = 1e-10\nmax_iter = 100\nprint_level = 0\nlinear_solver = "mumps"\n'
+                      'mu_strategy = "adaptive"\n')
     code, _, _ = run(["solve", "double_integrator_lqr", "--solver", str(preset), "--no-checks",
                       "--quiet", "--out", str(tmp_path / "b")], capsys)
     assert code == 0
-    assert json.loads((tmp_path / "b" / "solution.json").read_text())["mesh"]["scheme"] == "legendre"
+    data = json.loads((tmp_path / "b" / "solution.json").read_text())
+    assert data["mesh"]["scheme"] == "legendre" and data["solver"]["ipopt"] == {"mu_strategy": "adaptive"}
+    # N = 10 is too coarse for 1e-7: the preset's refinement took over
+    rounds = data["refinement"]
+    assert rounds[0]["N"] == 10 and rounds[0]["status"] == "mesh_unresolved"
+    assert rounds[-1]["status"] == "optimal" and data["mesh_error"]["estimate"] <= 1e-7
 
 
 def test_not_converged_exits_3_and_still_writes(tmp_path, capsys):

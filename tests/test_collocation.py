@@ -109,7 +109,9 @@ def test_observed_order_matches_theory(lqr, scheme, degree, order):
     p, _ = lqr
     sol = solve_optimal(p, scheme=scheme, degree=degree, N=12, convergence=True)
     conv = sol.convergence
-    assert conv["N"] == [12, 24, 48] and conv["status"] == ["optimal"] * 3
+    assert conv["N"] == [12, 24, 48]
+    # coarse meshes of this test are honestly reported as unresolved; Ipopt converged on all
+    assert set(conv["status"]) <= {"optimal", "mesh_unresolved"} and conv["order_verdict"] == "asymptotic"
     assert conv["observed_order"] == pytest.approx(order, abs=0.3)
     assert conv["state_order"] == pytest.approx(order, abs=0.5)
     assert conv["error_estimate"] == pytest.approx(abs(conv["cost"][0] - conv["cost"][1]))
@@ -155,7 +157,7 @@ def test_warm_start_primal_dual(lqr):
     x0 = car.x0 + np.array([0.05, -0.05, 0.02, 0.0])
     cold = cc.solve(x0=x0)
     warm = cc.solve(x0=x0, warm_start=base)
-    assert warm.status == cold.status == "optimal"
+    assert warm.status == cold.status and warm.converged and cold.converged
     assert warm.cost == pytest.approx(cold.cost, rel=1e-10)
     assert warm.iterations < cold.iterations
     with pytest.raises(ValueError, match="warm_start"):
@@ -246,7 +248,7 @@ def test_reference_state_enters_as_parameter():
     n_par = coll._nlp["p"].numel()
     assert n_par == p.nx + p.nxd * 3 * 60
     sol = coll.solve()
-    assert sol.status == "optimal" and sol.pmp["autonomous"] is False
+    assert sol.converged and sol.pmp["autonomous"] is False
     fine = solve_optimal(p, N=120)
     assert abs(sol.cost - fine.cost) / fine.cost < 1e-6
 

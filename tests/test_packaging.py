@@ -44,5 +44,10 @@ def test_readme_starts_with_two_setup_commands_and_ci_runs_the_second():
     commands = _readme_commands()
     assert len(commands) == 2
     assert "ocp-chained" in commands[0] and "pytest" in commands[1]
+    # .ci/run extracts the same two lines from README's first code block and runs them
     ci = (ROOT / ".ci" / "run").read_text()
-    assert commands[1] in ci
+    extract = re.search(r"mapfile -t commands < <\((awk .*?)\)\n", ci).group(1)
+    out = subprocess.run(["bash", "-c", f"{extract} < README.md"], capture_output=True, text=True,
+                         cwd=ROOT, check=True).stdout.splitlines()
+    assert out == commands
+    assert 'bash -c "$command"' in ci and "git clone" in ci

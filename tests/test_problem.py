@@ -11,8 +11,9 @@ BUILTINS = ["car_tracking", "chained_steering", "double_integrator_lqr", "ppr_tr
 
 
 def test_builtins_listed_and_load():
-    assert oc.builtin_names("problems") == BUILTINS
-    for name in BUILTINS:
+    names = oc.builtin_names("problems")
+    assert set(BUILTINS) <= set(names) and names == sorted(names)
+    for name in names:
         p = oc.load_problem(name)
         assert p.name == name and p.tf > p.t0
         assert p.dynamics.size1_in(1) == p.nx and p.dynamics.size1_in(2) == p.nu

@@ -4,6 +4,9 @@ from .base import FeedbackLaw, Observer, applicable_laws, law_factory, law_names
 # Importing the families registers their laws (in this order: [NearOpt], then [Aneke 2003]).
 from . import near_optimal  # noqa: E402,F401
 from . import backstepping  # noqa: E402,F401
+from . import scaling_switching  # noqa: E402,F401  ([Xi 2003])
+from . import sliding  # noqa: E402,F401  ([MPE 2014])
+from .hybrid import HybridLaw  # noqa: E402
 
-__all__ = ["FeedbackLaw", "Observer", "applicable_laws", "law_factory", "law_names", "make_law",
-           "register_law"]
+__all__ = ["FeedbackLaw", "HybridLaw", "Observer", "applicable_laws", "law_factory", "law_names",
+           "make_law", "register_law"]

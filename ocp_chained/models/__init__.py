@@ -41,7 +41,8 @@ def get_model(kind, **params) -> Model:
 
 
 # Importing the families fills the registry.
-from . import chained, custom, second_order, vehicles  # noqa: E402,F401
+from . import chained, custom, mechanical, second_order, vehicles  # noqa: E402,F401
+from . import uncertain  # noqa: E402,F401  (after vehicles: the unicycle is an instance)
 
 __all__ = ["Model", "Transform", "build_model", "conventional_error_system", "get_model",
            "model_factory", "model_kinds", "register"]

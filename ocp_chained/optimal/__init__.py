@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from ..presets import resolve_settings
 from .collocation import Collocation, CollocationScheme, mesh_convergence
+from .mesh import refine_mesh
 from .indirect import indirect_check
 from .solution import OptimalSolution
 
@@ -16,7 +17,8 @@ __all__ = ["solve_optimal", "Collocation", "CollocationScheme", "OptimalSolution
 
 def solve_optimal(problem, *, solver="default", N=None, degree=None, scheme=None, mesh=None,
                   tol=None, max_iter=None, x0=None, guess=None, warm_start=None, verbose=False,
-                  expand=False, convergence=False, indirect=False):
+                  expand=False, convergence=False, indirect=False, refine=None, tolerance=None,
+                  ipopt=None, progress=None):
     """Solve ``problem`` by direct collocation and Ipopt.
 
     Parameters
@@ -44,12 +46,22 @@ def solve_optimal(problem, *, solver="default", N=None, degree=None, scheme=None
     indirect : bool, default False
         Also solve the state-costate boundary-value problem from this solution
         (:func:`indirect_check`) and report the differences in ``solution.indirect``.
+    refine : bool, optional
+        Adaptive mesh refinement (:mod:`ocp_chained.optimal.mesh`) until the mesh error
+        estimate meets ``tolerance``; default: the preset's ``mesh.refine``.
+    tolerance : float, optional
+        The mesh error estimate an ``"optimal"`` status requires (default: the preset's).
+    ipopt : dict, optional
+        Further Ipopt options (validated by Ipopt).
+    progress : callable, optional
+        Called with one line of text after each refinement round.
 
     Returns
     -------
     OptimalSolution
-        ``status`` is ``"optimal"`` or Ipopt's return status; the checks run only for an
-        optimal solution.
+        ``status`` is ``"optimal"`` (Ipopt converged and the mesh error estimate meets the
+        tolerance), ``"mesh_unresolved"`` (converged, estimate above the tolerance) or
+        Ipopt's return status; the checks run only for a converged solution.
 
     Raises
     ------
@@ -59,12 +71,44 @@ def solve_optimal(problem, *, solver="default", N=None, degree=None, scheme=None
         For invalid settings, mesh, guess or initial state (the message names the field).
     """
     settings = resolve_settings(problem, solver, N=N, degree=degree, scheme=scheme, tol=tol,
-                                max_iter=max_iter)
+                                max_iter=max_iter, refine=refine, tolerance=tolerance, ipopt=ipopt)
     coll = Collocation(problem, settings, mesh=mesh, verbose=verbose, expand=expand)
     solution = coll.solve(x0=x0, guess=guess, warm_start=warm_start)
-    if solution.success and convergence:
+    if settings.refine:
+        coll, solution = _refine(coll, solution, settings, x0, verbose, expand, progress)
+    if solution.converged and convergence:
         refinements = 2 if convergence is True else convergence
         solution.convergence = mesh_convergence(coll, solution, refinements, x0=x0, expand=expand)
-    if solution.success and indirect:
+    if solution.converged and indirect:
         solution.indirect = indirect_check(problem, solution)
     return solution
+
+
+def _refine(coll, solution, settings, x0, verbose, expand, progress):
+    """Adaptive h-refinement rounds (optimal/mesh.py); returns the last NLP and solution."""
+    history = []
+
+    def record(sol, note=""):
+        history.append({"N": int(sol.mesh["N"]), "estimate": float(sol.mesh_error["estimate"]),
+                        "cost": float(sol.cost), "iterations": int(sol.iterations),
+                        "status": sol.status, **({"note": note} if note else {})})
+        if progress is not None:
+            progress(f"mesh round {len(history)}: N = {sol.mesh['N']}, estimate "
+                     f"{sol.mesh_error['estimate']:.2e} (tolerance {settings.tolerance:.1e}), "
+                     f"J = {sol.cost:.12g}, {sol.iterations} iterations, {sol.status}")
+
+    record(solution)
+    for _ in range(settings.max_rounds - 1):
+        if not solution.converged or solution.mesh_error["estimate"] <= settings.tolerance:
+            break
+        new = refine_mesh(coll.normalised_mesh, solution.mesh_error["intervals"], settings.tolerance,
+                          settings.degree, settings.max_intervals)
+        if new is None:
+            history[-1]["note"] = f"stopped: the next mesh would exceed mesh.max_intervals = {settings.max_intervals}"
+            break
+        p = coll.problem  # the mesh in the problem's nominal time (tf: its guess when free)
+        coll = Collocation(p, settings, mesh=p.t0 + (p.tf - p.t0) * new, verbose=verbose, expand=expand)
+        solution = coll.solve(x0=x0, guess=solution)
+        record(solution)
+    solution.refinement = history
+    return coll, solution

@@ -57,7 +57,21 @@ running state cost, for a free final state), clipped to the state bounds. Contro
 for every input, so it avoids ``u = 0``, a degenerate point of the steering problems:
 for chained-form steering from ``x0 = 0`` the linearisation at ``u = 0`` cannot move the
 bracket direction (``x2' = x3 u1``), and Ipopt started there stays at ``u = 0`` and
-reports the problem infeasible (a test checks this).
+reports the problem infeasible (a test checks this). A problem's ``[guess]`` table
+(expressions of ``s``) replaces the states and/or the controls of this default.
+
+Problem classes
+---------------
+A free final time is an NLP variable ``tf`` in ``horizon.tf_bounds``: the mesh is fixed in
+normalised time ``s = (t - t0)/(tf - t0)`` and the interval lengths ``h_k = (tf - t0) Δs_k``
+are expressions of it, so the interval Function is the same. Components of ``x(T)`` marked
+``"free"`` are left out of the final-state constraint; ``boundary.terminal`` adds
+``h(T, x(T)) = 0``; ``[constraints] path`` adds ``g(t, x, u) <= 0`` at every collocation
+point; the objective adds ``1/2 x(T)'S x(T)``, ``cost.mayer`` and ``cost.time * tf`` to the
+quadrature of ``L(t, x, u)`` (:attr:`Problem.lagrange`). Ipopt's ``bound_relax_factor`` is 0
+unless a preset sets it, so bounds hold exactly at every NLP point; the controls reported
+where the NLP has none (``t0``, Legendre interval ends) are the control polynomial's values
+projected onto the input bounds.
 """
 from __future__ import annotations
 
@@ -70,6 +84,7 @@ import casadi as ca
 import numpy as np
 
 from ..presets import resolve_settings
+from .mesh import MeshErrorEstimator, lagrange_basis
 from .pmp import PMPCheck, costates_from_multipliers
 from .solution import OptimalSolution
 
@@ -83,15 +98,6 @@ GUESS_AMPLITUDE = 0.1
 _WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
                  "ipopt.warm_start_slack_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9,
                  "ipopt.mu_init": 1e-6}
-
-
-def _lagrange(nodes, r):
-    """The Lagrange basis polynomial of ``nodes`` that is 1 at ``nodes[r]``."""
-    p = np.poly1d([1.0])
-    for s, node in enumerate(nodes):
-        if s != r:
-            p *= np.poly1d([1.0, -node]) / (nodes[r] - node)
-    return p
 
 
 @dataclass(frozen=True)
@@ -130,8 +136,8 @@ class CollocationScheme:
         d = int(degree)
         pts = np.array(ca.collocation_points(d, name))
         tau = np.append(0.0, pts)
-        state = [_lagrange(tau, r) for r in range(d + 1)]
-        ctrl = [_lagrange(pts, j) for j in range(d)]
+        state = [lagrange_basis(tau, r) for r in range(d + 1)]
+        ctrl = [lagrange_basis(pts, j) for j in range(d)]
         C = np.array([np.polyder(p)(pts) for p in state])
         D = np.array([p(1.0) for p in state])
         b = np.array([np.polyint(p)(1.0) for p in ctrl])
@@ -157,6 +163,12 @@ def _check_mesh(mesh, problem):
         raise ValueError(f"mesh: must start at t0 = {problem.t0:g} and end at tf = {problem.tf:g}")
     mesh[0], mesh[-1] = problem.t0, problem.tf
     return mesh
+
+
+def _normalised(mesh, problem):
+    s = (mesh - problem.t0) / (problem.tf - problem.t0)
+    s[0], s[-1] = 0.0, 1.0
+    return s
 
 
 def _interp(t_src, values, t_query, field):
@@ -198,24 +210,31 @@ class Collocation:
 
     def __init__(self, problem, settings=None, mesh=None, *, verbose=False, expand=False):
         start = time.perf_counter()
-        self.problem = problem
+        self.problem = p = problem
         self.settings = settings if settings is not None else resolve_settings(problem)
         s = self.settings
         self.scheme = sc = CollocationScheme.make(s.scheme, s.degree)
-        self.mesh = (np.linspace(problem.t0, problem.tf, s.N + 1) if mesh is None
-                     else _check_mesh(mesh, problem))
-        self.N = N = self.mesh.size - 1
-        self.h = np.diff(self.mesh)
-        d, nx, nu = sc.degree, problem.nx, problem.nu
-        self._tc = self.mesh[:-1, None] + self.h[:, None] * sc.tau[None, 1:]  # (N, d)
-        self.t_collocation = self._tc.ravel()
-        self._S = problem.terminal_weight()
-        if problem.uses_reference_state:
-            self._xdc = problem.reference_state(self.t_collocation)
-            self._xdm = problem.reference_state(self.mesh)
+        # normalised mesh s in [0, 1]; times are t0 + (tf - t0) s, with tf an NLP variable
+        # for a free final time
+        if mesh is not None:
+            self._s = _normalised(_check_mesh(mesh, problem), problem)
+        elif problem.grid is not None:
+            self._s = problem.grid.copy()
         else:
-            self._xdc = np.zeros((N * d, problem.nxd))
-            self._xdm = np.zeros((N + 1, problem.nxd))
+            self._s = np.linspace(0.0, 1.0, s.N + 1)
+        self.N = N = self._s.size - 1
+        d, nx, nu = sc.degree, p.nx, p.nu
+        self._set_times(p.tf)
+        self._S = p.terminal_weight()
+        if p.uses_reference_state:
+            self._xdc = p.reference_state(self.t_collocation)
+            self._xdm = p.reference_state(self.mesh)
+        else:
+            self._xdc = np.zeros((N * d, p.nxd))
+            self._xdm = np.zeros((N + 1, p.nxd))
+        self._fixed = np.zeros(nx, bool) if p.xf is None else ~np.isnan(p.xf)
+        self._nh = 0 if p.terminal_constraints is None else p.terminal_constraints.size1_out(0)
+        self._npath = 0 if p.path is None else p.path.size1_out(0)
         self._nw = nx * d + nu * d + (0 if sc.end_is_point else nx)
         self._ng = nx * d + (0 if sc.end_is_point else nx)
         self._opts = {**s.ipopt_options(verbose), "expand": bool(expand), "error_on_fail": False}
@@ -223,12 +242,27 @@ class Collocation:
         self._solver = ca.nlpsol("collocation", "ipopt", self._nlp, self._opts)
         self._solver_warm = None
         self._pmp = PMPCheck(problem, N, d)
+        self._estimator = MeshErrorEstimator(problem, sc)
         self._layout = self._layout_key()
         self.build_time = time.perf_counter() - start
 
+    @property
+    def normalised_mesh(self):
+        """Interval boundaries in normalised time ``s = (t - t0) / (tf - t0)`` in ``[0, 1]``."""
+        return self._s.copy()
+
+    def _set_times(self, tf):
+        """Mesh and collocation times for the final time ``tf``."""
+        p, sc = self.problem, self.scheme
+        self.mesh = p.t0 + (tf - p.t0) * self._s
+        self.mesh[-1] = tf
+        self.h = np.diff(self.mesh)
+        self._tc = self.mesh[:-1, None] + self.h[:, None] * sc.tau[None, 1:]  # (N, d)
+        self.t_collocation = self._tc.ravel()
+
     # -- NLP -------------------------------------------------------------------------------
     def _interval_function(self):
-        """SX Function of one interval: (xs, w, t_k, h_k, xd) -> (defects [+ continuity], cost)."""
+        """SX Function of one interval: (xs, w, t_k, h_k, xd) -> (defects [+ continuity], cost, path)."""
         p, sc = self.problem, self.scheme
         d, nx, nu, nxd = sc.degree, p.nx, p.nu, p.nxd
         xs = ca.SX.sym("xs", nx)
@@ -239,38 +273,66 @@ class Collocation:
         xc = ca.reshape(w[:nx * d], nx, d)
         uc = ca.reshape(w[nx * d:(nx + nu) * d], nu, d)
         X = ca.horzcat(xs, xc)
-        g, q = [], 0
+        g, q, path = [], 0, []
         for j in range(d):
-            fj = p.dynamics(tk + h * sc.tau[j + 1], xc[:, j], uc[:, j], xd[j * nxd:(j + 1) * nxd])
+            tj = tk + h * sc.tau[j + 1]
+            fj = p.dynamics(tj, xc[:, j], uc[:, j], xd[j * nxd:(j + 1) * nxd])
             g.append(h * fj - ca.mtimes(X, ca.DM(sc.C[:, j])))
-            q += sc.b[j] * p.running_cost(xc[:, j], uc[:, j])
+            q += sc.b[j] * p.lagrange(tj, xc[:, j], uc[:, j])
+            if p.path is not None:
+                path.append(p.path(tj, xc[:, j], uc[:, j]))
         if not sc.end_is_point:
             g.append(w[(nx + nu) * d:] - ca.mtimes(X, ca.DM(sc.D)))
-        return ca.Function("interval", [xs, w, tk, h, xd], [ca.vertcat(*g), h * q],
-                           ["xs", "w", "tk", "h", "xd"], ["g", "q"])
+        return ca.Function("interval", [xs, w, tk, h, xd], [ca.vertcat(*g), h * q, ca.vertcat(ca.SX(0, 1), *path)],
+                           ["xs", "w", "tk", "h", "xd"], ["g", "q", "path"])
 
     def _build_nlp(self):
         p, N = self.problem, self.N
         nx = p.nx
         d = self.scheme.degree
         F = self._interval_function()
-        V = ca.MX.sym("w", self._nw * N)
+        V = ca.MX.sym("w", self._nw * N + (1 if p.free_time else 0))
         n_xd = p.nxd * d * N if p.uses_reference_state else 0
-        P = ca.MX.sym("p", nx + (nx if p.xf is not None else 0) + n_xd)
-        W = ca.reshape(V, self._nw, N)
+        nfix = int(self._fixed.sum())
+        P = ca.MX.sym("p", nx + nfix + n_xd)
+        W = ca.reshape(V[:self._nw * N], self._nw, N)
+        tf = V[-1] if p.free_time else p.tf
+        span = tf - p.t0
         end = self._end_rows()
         XS = ca.horzcat(P[:nx], W[end, :N - 1])
         XD = (ca.reshape(P[P.numel() - n_xd:], p.nxd * d, N) if n_xd
               else ca.DM.zeros(p.nxd * d, N))
-        G, Q = F.map(N)(XS, W, ca.DM(self.mesh[:-1]).T, ca.DM(self.h).T, XD)
+        tk = p.t0 + span * ca.DM(self._s[:-1]).T
+        hk = span * ca.DM(np.diff(self._s)).T
+        G, Q, PATH = F.map(N)(XS, W, tk, hk, XD)
         XT = W[end, N - 1]
         g = [ca.vec(G)]
-        if p.xf is not None:
-            g.append(XT - P[nx:2 * nx])
-        J = ca.sum2(Q)
-        if self._S is not None:
-            J += 0.5 * ca.bilin(ca.DM(self._S), XT, XT)
+        if nfix:
+            g.append(XT[np.flatnonzero(self._fixed).tolist()] - P[nx:nx + nfix])
+        if self._nh:
+            g.append(p.terminal_constraints(tf, XT))
+        if self._npath:
+            g.append(ca.vec(PATH))
+        J = ca.sum2(Q) + self._terminal_cost(tf, XT)
         return {"x": V, "p": P, "f": J, "g": ca.vertcat(*g)}
+
+    def _terminal_cost(self, tf, xT):
+        """``1/2 x(T)' S x(T) + mayer(T, x(T)) + weight T`` (T the final time)."""
+        p = self.problem
+        J = 0
+        if self._S is not None:
+            J += 0.5 * ca.bilin(ca.DM(self._S), xT, xT)
+        if p.mayer is not None:
+            J += p.mayer(tf, xT)
+        if p.time_weight:
+            J += p.time_weight * tf
+        return J
+
+    def _constraint_bounds(self):
+        n_eq = self._ng * self.N + int(self._fixed.sum()) + self._nh
+        n_path = self._npath * self.scheme.degree * self.N
+        return (np.concatenate([np.zeros(n_eq), np.full(n_path, -np.inf)]),
+                np.zeros(n_eq + n_path))
 
     def _end_rows(self):
         """Rows of an interval's variable column holding its end state."""
@@ -282,19 +344,21 @@ class Collocation:
 
     def _layout_key(self):
         p, sc = self.problem, self.scheme
-        digest = hashlib.sha1(self.mesh.tobytes()).hexdigest()[:16]
-        return f"{p.nx}x{p.nu}:{sc.name}:{sc.degree}:{self.N}:{p.xf is not None}:{digest}"
+        digest = hashlib.sha1(self._s.tobytes()).hexdigest()[:16]
+        return (f"{p.nx}x{p.nu}:{sc.name}:{sc.degree}:{self.N}:{self._fixed.tobytes().hex()}:"
+                f"{self._nh}:{self._npath}:{p.free_time}:{digest}")
 
-    def _pack(self, xc, uc, xe):
+    def _pack(self, xc, uc, xe, tf=None):
         """Variable vector from (N, d, nx) states, (N, d, nu) controls, (N, nx) end states."""
         cols = [xc.reshape(self.N, -1), uc.reshape(self.N, -1)]
         if not self.scheme.end_is_point:
             cols.append(xe)
-        return np.concatenate(cols, axis=1).ravel()
+        w = np.concatenate(cols, axis=1).ravel()
+        return np.append(w, self.problem.tf if tf is None else tf) if self.problem.free_time else w
 
     def _unpack(self, w):
         p, d, N = self.problem, self.scheme.degree, self.N
-        W = np.asarray(w, dtype=float).reshape(N, self._nw)
+        W = np.asarray(w, dtype=float)[:N * self._nw].reshape(N, self._nw)
         xc = W[:, :p.nx * d].reshape(N, d, p.nx)
         uc = W[:, p.nx * d:(p.nx + p.nu) * d].reshape(N, d, p.nu)
         xe = xc[:, -1, :] if self.scheme.end_is_point else W[:, (p.nx + p.nu) * d:]
@@ -302,17 +366,20 @@ class Collocation:
 
     def _bounds(self):
         p, d, N = self.problem, self.scheme.degree, self.N
+        tf_lo, tf_hi = p.tf_bounds if p.free_time else (None, None)
         lo = self._pack(np.broadcast_to(p.x_min, (N, d, p.nx)), np.broadcast_to(p.u_min, (N, d, p.nu)),
-                        np.broadcast_to(p.x_min, (N, p.nx)))
+                        np.broadcast_to(p.x_min, (N, p.nx)), tf_lo)
         hi = self._pack(np.broadcast_to(p.x_max, (N, d, p.nx)), np.broadcast_to(p.u_max, (N, d, p.nu)),
-                        np.broadcast_to(p.x_max, (N, p.nx)))
+                        np.broadcast_to(p.x_max, (N, p.nx)), tf_hi)
         return lo, hi
 
     # -- guesses ---------------------------------------------------------------------------
     def _default_guess(self, x0):
         p = self.problem
-        target = p.xf if p.xf is not None else np.clip(np.zeros(p.nx), p.x_min, p.x_max)
-        span = p.tf - p.t0
+        target = np.clip(np.zeros(p.nx), p.x_min, p.x_max)
+        if p.xf is not None:
+            target = np.where(np.isnan(p.xf), target, p.xf)
+        span = self.mesh[-1] - p.t0
 
         def line(t):
             s = ((t - p.t0) / span)[..., None]
@@ -321,7 +388,16 @@ class Collocation:
         s = (self._tc - p.t0) / span
         phase = math.pi * (np.arange(p.nu) + 1) / (p.nu + 1)
         uc = GUESS_AMPLITUDE * np.sin(2 * math.pi * s[..., None] + phase)
-        return line(self._tc), np.clip(uc, p.u_min, p.u_max), line(self.mesh[1:])
+        xc, xe = line(self._tc), line(self.mesh[1:])
+        if p.guess is not None:  # the problem's [guess] replaces what it gives
+            gx, gu = p.guess.map(s.size)(s.reshape(1, -1))
+            ge = p.guess.map(self.N)(((self.mesh[1:] - p.t0) / span).reshape(1, -1))[0]
+            if "x" in p.guess_keys:
+                xc = np.clip(np.asarray(gx).T.reshape(xc.shape), p.x_min, p.x_max)
+                xe = np.clip(np.asarray(ge).T, p.x_min, p.x_max)
+            if "u" in p.guess_keys:
+                uc = np.asarray(gu).T.reshape(uc.shape)
+        return xc, np.clip(uc, p.u_min, p.u_max), xe
 
     def _guess_from(self, guess):
         p, N, d = self.problem, self.N, self.scheme.degree
@@ -367,6 +443,7 @@ class Collocation:
             Initial guess: an :class:`OptimalSolution`, ``(t, x, u)`` arrays (rows are
             times) or a dict with those keys (interpolated linearly), or a callable
             ``t -> (x, u)`` taking an array of times and returning arrays with rows = times.
+            For a free final time, the guess's last time is the guess of ``tf``.
             Default: see the module docstring.
         warm_start : OptimalSolution, optional
             A solution of an NLP with the same layout (problem dimensions, scheme, degree,
@@ -375,16 +452,21 @@ class Collocation:
         Returns
         -------
         OptimalSolution
+            ``status`` is ``"optimal"`` when Ipopt converged and the mesh error estimate
+            (:mod:`ocp_chained.optimal.mesh`) meets ``settings.tolerance``,
+            ``"mesh_unresolved"`` when Ipopt converged but the estimate is above it, and
+            Ipopt's return status otherwise.
         """
         p = self.problem
         x0 = p.x0 if x0 is None else np.asarray(x0, dtype=float).ravel()
         if x0.shape != (p.nx,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"x0: expected {p.nx} finite numbers, got {x0!r}")
-        params = [x0] + ([p.xf] if p.xf is not None else [])
+        params = [x0, p.xf[self._fixed] if self._fixed.any() else np.zeros(0)]
         if p.uses_reference_state:
             params.append(self._xdc.reshape(self.N, -1).ravel())
         lbx, ubx = self._bounds()
-        args = {"p": np.concatenate(params), "lbx": lbx, "ubx": ubx, "lbg": 0.0, "ubg": 0.0}
+        lbg, ubg = self._constraint_bounds()
+        args = {"p": np.concatenate(params), "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
         solver = self._solver
         if warm_start is not None:
             if guess is not None:
@@ -396,15 +478,18 @@ class Collocation:
             args.update(x0=nlp["x"], lam_x0=nlp["lam_x"], lam_g0=nlp["lam_g"])
             solver = self._warm_solver()
         else:
+            tf_guess = p.tf
+            if p.free_time and isinstance(guess, OptimalSolution):
+                tf_guess = float(np.clip(guess.t[-1], *p.tf_bounds))
+            self._set_times(tf_guess)
             parts = self._default_guess(x0) if guess is None else self._guess_from(guess)
-            args["x0"] = np.clip(self._pack(*parts), lbx, ubx)
+            args["x0"] = np.clip(self._pack(*parts, tf_guess), lbx, ubx)
         start = time.perf_counter()
         res = solver(**args)
         solve_time = time.perf_counter() - start
         stats = solver.stats()
-        status = "optimal" if stats.get("return_status") == "Solve_Succeeded" else \
-            str(stats.get("return_status", "unknown"))
-        return self._solution(res, x0, status, int(stats.get("iter_count", 0)), solve_time)
+        ipopt_status = str(stats.get("return_status", "unknown"))
+        return self._solution(res, x0, ipopt_status, int(stats.get("iter_count", 0)), solve_time)
 
     def _warm_solver(self):
         if self._solver_warm is None:
@@ -414,26 +499,59 @@ class Collocation:
             self.build_time += time.perf_counter() - start
         return self._solver_warm
 
-    def _solution(self, res, x0, status, iterations, solve_time):
+    def _terminal_costate_function(self):
+        """``(T, x(T), eta, nu) -> lam(T) = d/dx [terminal cost + eta'x_fixed + nu'h]`` (built once)."""
+        if getattr(self, "_lam_T_fn", None) is None:
+            p, nx = self.problem, self.problem.nx
+            T, xT = ca.SX.sym("T"), ca.SX.sym("xT", nx)
+            eta, nu = ca.SX.sym("eta", nx), ca.SX.sym("nu", self._nh)
+            ell = self._terminal_cost(T, xT) + ca.dot(eta, xT)
+            if self._nh:
+                ell += ca.dot(nu, p.terminal_constraints(T, xT))
+            self._lam_T_fn = ca.Function("lam_T", [T, xT, eta, nu], [ca.gradient(ell, xT), ca.gradient(ell, T)])
+        return self._lam_T_fn
+
+    def _solution(self, res, x0, ipopt_status, iterations, solve_time):
         p, sc, N = self.problem, self.scheme, self.N
         d, nx = sc.degree, p.nx
         w = np.asarray(res["x"]).ravel()
+        tf = float(w[-1]) if p.free_time else p.tf
+        self._set_times(tf)
         lam_g = np.asarray(res["lam_g"]).ravel()
+        lam_x = np.asarray(res["lam_x"]).ravel()
         xc, uc, xe = self._unpack(w)
+        violation = _bound_violation(p, xc, uc, xe)
+        if violation:  # Ipopt's last step may cross a bound by round-off: report the bounded point
+            w = np.clip(w, *self._bounds())
+            xc, uc, xe = self._unpack(w)
         LG = lam_g[:self._ng * N].reshape(N, self._ng)
         mu = LG[:, :nx * d].reshape(N, d, nx)
         nu_cont = None if sc.end_is_point else LG[:, nx * d:]
         x_mesh = np.vstack([x0, xe])
-        lam_T = np.zeros(nx) if self._S is None else self._S @ x_mesh[-1]
-        if p.xf is not None:
-            lam_T = lam_T + lam_g[self._ng * N:]
+        k = self._ng * N
+        eta = np.zeros(nx)
+        eta[self._fixed] = lam_g[k:k + int(self._fixed.sum())]
+        k += int(self._fixed.sum())
+        nu_h = lam_g[k:k + self._nh]
+        lam_T, dT = (np.asarray(v).ravel() for v in self._terminal_costate_function()(tf, x_mesh[-1], eta, nu_h))
         lam_c, lam_mesh = costates_from_multipliers(sc, mu, nu_cont, lam_T)
-        u0 = sc.E0 @ uc[0]
-        ue = np.einsum("j,kjn->kn", sc.E1, uc)  # control polynomials at the interval ends
+        # controls where the NLP does not define them (t0; Legendre interval ends): the
+        # control polynomial there, projected onto the input bounds
+        u0 = np.clip(sc.E0 @ uc[0], p.u_min, p.u_max)
+        ue = np.clip(np.einsum("j,kjn->kn", sc.E1, uc), p.u_min, p.u_max)
+        x_scale = np.max(np.abs(np.vstack([x_mesh, xc.reshape(N * d, nx)])), axis=0)
+        errors = self._estimator(self.mesh, x_mesh[:-1], xc, uc, x_scale)
         grid = {"h": self.h, "tc": self.t_collocation, "xc": xc.reshape(N * d, nx),
                 "uc": uc.reshape(N * d, p.nu), "xdc": self._xdc, "tm": self.mesh, "xm": x_mesh,
-                "um": np.vstack([u0, ue]), "xdm": self._xdm}
+                "um": np.vstack([u0, ue]), "xdm": self._xdm, "fixed": self._fixed,
+                "lam_x_states": lam_x[:N * self._nw].reshape(N, self._nw)[:, :nx * d].reshape(N, d, nx),
+                "cost": float(res["f"]), "dT": float(dT[0]) if p.free_time else None}
         pmp, H = self._pmp.summary(sc, grid, lam_c, lam_mesh)
+        estimate = max(float(errors.max()), violation / (1.0 + float(np.max(x_scale))))
+        if ipopt_status == "Solve_Succeeded":
+            status = "optimal" if estimate <= self.settings.tolerance else "mesh_unresolved"
+        else:
+            status = ipopt_status
         if sc.end_is_point:
             t = np.concatenate([[p.t0], self.t_collocation])
             x = np.vstack([x0, xc.reshape(N * d, nx)])
@@ -445,14 +563,29 @@ class Collocation:
             u = np.vstack([u0, np.concatenate([uc, ue[:, None]], axis=1).reshape(-1, p.nu)])
             lam = np.vstack([lam_mesh[0], np.concatenate([lam_c, lam_mesh[1:, None]], axis=1)
                              .reshape(-1, nx)])
+        mesh_error = {"estimate": estimate, "tolerance": self.settings.tolerance,
+                      "refers_to": "max over intervals and states of |x(t) - x0_k - ∫ f| / (1 + max|x_i|) "
+                                   "between collocation points (optimal/mesh.py)",
+                      "worst_interval": [float(self.mesh[int(np.argmax(errors))]),
+                                         float(self.mesh[int(np.argmax(errors)) + 1])],
+                      "bound_violation": violation, "intervals": errors}  # violation: before clipping
         return OptimalSolution(
             problem=p.name, status=status, cost=float(res["f"]), t=t, x=x, u=u, lam=lam,
             iterations=iterations, build_time=self.build_time, solve_time=solve_time,
             mesh={"N": N, "degree": d, "scheme": sc.name}, mesh_points=self.mesh.copy(),
             x_mesh=x_mesh, lam_mesh=lam_mesh, pmp=pmp, hamiltonian=H,
             t_collocation=self.t_collocation.copy(), settings=self.settings.to_dict(),
-            nlp={"x": w, "lam_x": np.asarray(res["lam_x"]).ravel(), "lam_g": lam_g,
-                 "layout": self._layout})
+            nlp={"x": w, "lam_x": lam_x, "lam_g": lam_g, "layout": self._layout},
+            ipopt_status=ipopt_status, mesh_error=mesh_error, tf=tf)
+
+
+def _bound_violation(p, xc, uc, xe):
+    """Largest violation of a state or input bound at the NLP's points (0 when they hold)."""
+    worst = 0.0
+    for arr, lo, hi in ((xc, p.x_min, p.x_max), (xe, p.x_min, p.x_max), (uc, p.u_min, p.u_max)):
+        worst = max(worst, float(np.max(np.maximum(arr - hi, 0.0), initial=0.0)),
+                    float(np.max(np.maximum(lo - arr, 0.0), initial=0.0)))
+    return worst
 
 
 def mesh_convergence(collocation, solution, refinements=2, x0=None, expand=False):
@@ -480,21 +613,24 @@ def mesh_convergence(collocation, solution, refinements=2, x0=None, expand=False
         ``state_diff`` (max over the coarse mesh points and components of the state
         difference between consecutive levels), ``error_estimate`` (``|J_N - J_2N|``, the
         estimate for ``solution``), ``relative_error_estimate``, ``state_error_estimate``,
-        ``observed_order`` (``log2`` of the ratio of the last two cost differences; ``None``
-        with fewer than two differences or when one is at round-off level,
-        ``1e3 eps max(1, |J|)``) and ``state_order`` (the same for the state differences).
-        An order near zero or negative means the differences are set by the solver
-        tolerance, not by the mesh (the mesh is already converged to that level). A problem
+        ``observed_order`` (``log2`` of the ratio of the last two cost differences, reported
+        only in the asymptotic range: between 0.5 and the scheme's cost order + 1, else
+        ``None`` with ``order_verdict`` "not asymptotic", "round-off" (a difference below
+        ``1e3 eps max(1, |J|)``) or "too few meshes"), and ``state_order`` /
+        ``state_order_verdict`` (the same for the state differences). "not asymptotic"
+        usually means the differences are set by the solver tolerance, not by the mesh
+        (the mesh is already converged to that level). A problem
         with a continuum of optima (chained steering: the phase of the optimal circle is
         free) gives meaningless state differences and state orders.
     """
     if not isinstance(refinements, int) or isinstance(refinements, bool) or refinements < 1:
         raise ValueError(f"convergence: expected a number of refinements >= 1, got {refinements!r}")
     levels = [solution]
-    mesh = collocation.mesh
+    p = collocation.problem
+    sn = collocation.normalised_mesh
     for _ in range(refinements):
-        mesh = np.sort(np.concatenate([mesh, 0.5 * (mesh[:-1] + mesh[1:])]))
-        fine = Collocation(collocation.problem, collocation.settings, mesh=mesh, expand=expand)
+        sn = np.sort(np.concatenate([sn, 0.5 * (sn[:-1] + sn[1:])]))
+        fine = Collocation(p, collocation.settings, mesh=p.t0 + (p.tf - p.t0) * sn, expand=expand)
         levels.append(fine.solve(x0=x0, guess=levels[-1]))
     N0 = collocation.N
     costs = [s.cost for s in levels]
@@ -507,11 +643,22 @@ def mesh_convergence(collocation, solution, refinements=2, x0=None, expand=False
     floor = level * max(1.0, abs(costs[-1]))
     xfloor = level * max(1.0, float(np.max(np.abs(solution.x))))
 
-    def order(diffs, tiny):
-        if len(diffs) < 2 or diffs[-1] <= tiny or diffs[-2] <= tiny:
-            return None
-        return float(np.log2(diffs[-2] / diffs[-1]))
+    sc = collocation.scheme
+    top = 2 * sc.degree - (1 if sc.name == "radau" else 0)  # the scheme's cost order
 
+    def order(diffs, tiny):
+        """(order, verdict): an order only when the differences are in the asymptotic range."""
+        if len(diffs) < 2:
+            return None, "too few meshes"
+        if diffs[-1] <= tiny or diffs[-2] <= tiny:
+            return None, "round-off"
+        rate = float(np.log2(diffs[-2] / diffs[-1]))
+        if not 0.5 <= rate <= top + 1.0:
+            return None, "not asymptotic"
+        return rate, "asymptotic"
+
+    cost_order, cost_verdict = order(cost_diff, floor)
+    state_order, state_verdict = order(state_diff, xfloor)
     return {
         "N": [N0 * 2 ** i for i in range(len(levels))],
         "cost": costs,
@@ -521,6 +668,8 @@ def mesh_convergence(collocation, solution, refinements=2, x0=None, expand=False
         "error_estimate": cost_diff[0],
         "relative_error_estimate": cost_diff[0] / abs(costs[0]) if costs[0] else None,
         "state_error_estimate": state_diff[0],
-        "observed_order": order(cost_diff, floor),
-        "state_order": order(state_diff, xfloor),
+        "observed_order": cost_order,
+        "order_verdict": cost_verdict,
+        "state_order": state_order,
+        "state_order_verdict": state_verdict,
     }

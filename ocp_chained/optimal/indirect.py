@@ -13,12 +13,15 @@ solved from the collocation solution (states and costates on its grid as the ini
 mesh and guess). The right-hand side and its Jacobian are CasADi Functions evaluated on
 all nodes at once (``solve_bvp`` passes arrays of shape ``(2 nx, m)``).
 
-Input or state bounds would need switching or junction conditions; problems with finite
-bounds are reported as skipped.
+Input or state bounds would need switching or junction conditions, and free final times,
+general costs and constraints their own boundary conditions: such problems are reported
+as skipped, with the reason. A check that fails says so (status "failed", the reason) and
+reports no numbers.
 """
 from __future__ import annotations
 
 import time
+import warnings
 
 import casadi as ca
 import numpy as np
@@ -48,12 +51,12 @@ class IndirectCheck:
         t, y, xd, uu = ca.SX.sym("t"), ca.SX.sym("y", 2 * nx), ca.SX.sym("xd", p.nxd), ca.SX.sym("u", nu)
         x, lam = y[:nx], y[nx:]
         f = p.dynamics(t, x, uu, xd)
-        H = p.running_cost(x, uu) + ca.dot(lam, f)
+        H = p.running_cost(x, uu, t) + ca.dot(lam, f)
         fu = ca.jacobian(f, uu)
         self.control_affine = not ca.depends_on(fu, uu)
         # u = -R^-1 f_u' lam, with f_u at u = 0: exact for control-affine dynamics
         u_lin = -ca.mtimes(ca.DM(np.linalg.inv(p.R)), ca.mtimes(ca.substitute(fu, uu, 0 * uu).T, lam))
-        parts = ca.Function("parts", [t, y, xd, uu], [f, ca.gradient(H, x), p.running_cost(x, uu)])
+        parts = ca.Function("parts", [t, y, xd, uu], [f, ca.gradient(H, x), p.running_cost(x, uu, t)])
         if self.control_affine:
             u_star = u_lin
         else:  # H_u(u) = 0 by Newton from u_lin; a rootfinder is an MX node
@@ -106,7 +109,7 @@ class IndirectCheck:
             J += 0.5 * float(xT @ S @ xT)
         return J
 
-    def run(self, solution, tol=1e-8, max_nodes=200000):
+    def run(self, solution, tol=1e-8, max_nodes=50000):
         """Solve the TPBVP from ``solution`` and compare.
 
         Parameters
@@ -114,23 +117,21 @@ class IndirectCheck:
         solution : OptimalSolution
         tol : float, default 1e-8
             ``solve_bvp`` tolerance (relative collocation residual and boundary residual).
-        max_nodes : int, default 200000
+        max_nodes : int, default 50000
+            Node cap of ``solve_bvp`` (its memory grows with the nodes; a check that needs
+            more is reported as failed).
 
         Returns
         -------
         dict
-            ``status`` ("converged", ``solve_bvp``'s message, or "skipped"), ``reason``
-            (when skipped), ``nodes``, ``time_s``, ``cost``, ``cost_rel_diff``
+            ``status`` ("converged", "failed" or "skipped"), ``reason`` (when failed or
+            skipped: ``solve_bvp``'s message, or why the check does not apply; no numbers
+            are reported then), ``nodes``, ``time_s``, ``cost``, ``cost_rel_diff``
             (``|J_ind - J| / |J|``), ``x_max_diff`` and ``lam_max_diff`` (max absolute
             differences on the solution grid), ``x_rel_diff`` and ``lam_rel_diff`` (the same
             divided by max ``|x|``, max ``|lam|``), ``u_max_diff``, ``control_affine``.
         """
         p = self.problem
-        bounded = [k for k in ("u_min", "u_max", "x_min", "x_max") if np.any(np.isfinite(getattr(p, k)))]
-        if bounded:
-            names = ", ".join("bounds." + k for k in bounded)
-            return {"status": "skipped", "control_affine": self.control_affine,
-                    "reason": f"finite bounds ({names}) need switching/junction conditions"}
         nx = p.nx
         x0 = solution.x[0]
         S = p.terminal_weight()
@@ -148,17 +149,23 @@ class IndirectCheck:
             jac_a, jac_b = np.block([[I, Z], [Z, Z]]), np.block([[Z, Z], [-S, I]])
         y0 = np.vstack([solution.x.T, solution.lam.T])
         start = time.perf_counter()
-        sol = solve_bvp(self.fun, bc, solution.t, y0, fun_jac=self.fun_jac,
-                        bc_jac=lambda ya, yb: (jac_a, jac_b), tol=tol, bc_tol=tol,
-                        max_nodes=max_nodes)
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")  # a failing solve_bvp reports through its status
+            sol = solve_bvp(self.fun, bc, solution.t, y0, fun_jac=self.fun_jac,
+                            bc_jac=lambda ya, yb: (jac_a, jac_b), tol=tol, bc_tol=tol,
+                            max_nodes=max_nodes)
         elapsed = time.perf_counter() - start
+        if not sol.success or not np.all(np.isfinite(sol.y)):
+            reason = str(sol.message) if not sol.success else "the solution is not finite"
+            return {"status": "failed", "reason": reason, "nodes": int(sol.x.size), "time_s": elapsed,
+                    "control_affine": self.control_affine}
         ym = sol.sol(solution.mesh_points)
         dx = float(np.max(np.abs(ym[:nx].T - solution.x_mesh)))
         dl = float(np.max(np.abs(ym[nx:].T - solution.lam_mesh)))
         du = float(np.max(np.abs(self.controls(solution.t, sol.sol(solution.t)) - solution.u)))
         J = self.cost(sol)
         return {
-            "status": "converged" if sol.success else str(sol.message),
+            "status": "converged",
             "nodes": int(sol.x.size),
             "time_s": elapsed,
             "cost": J,
@@ -172,6 +179,25 @@ class IndirectCheck:
         }
 
 
+def not_applicable(problem):
+    """Why the indirect check does not apply to ``problem`` (``None`` when it does)."""
+    bounded = [k for k in ("u_min", "u_max", "x_min", "x_max") if np.any(np.isfinite(getattr(problem, k)))]
+    if bounded:
+        return f"finite bounds ({', '.join('bounds.' + k for k in bounded)}) need switching/junction conditions"
+    if not problem.is_classic:
+        return ("only the fixed-horizon quadratic problem (fixed or free final state, terminal weight) "
+                "is checked; free final time, partly free final states, general costs, terminal and "
+                "path constraints are not")
+    return None
+
+
 def indirect_check(problem, solution, **options):
-    """Solve the TPBVP of ``problem`` from ``solution`` (see :meth:`IndirectCheck.run`)."""
+    """Solve the TPBVP of ``problem`` from ``solution`` (see :meth:`IndirectCheck.run`).
+
+    Problems the check does not apply to (:func:`not_applicable`) give ``status`` "skipped"
+    with the reason.
+    """
+    reason = not_applicable(problem)
+    if reason is not None:
+        return {"status": "skipped", "reason": reason}
     return IndirectCheck(problem).run(solution, **options)

@@ -21,11 +21,14 @@ class OptimalSolution:
     problem : str
         Problem name.
     status : str
-        ``"optimal"``, or Ipopt's return status (e.g. ``"Infeasible_Problem_Detected"``,
+        ``"optimal"`` (Ipopt converged and the mesh error estimate meets the preset's
+        tolerance), ``"mesh_unresolved"`` (Ipopt converged, the estimate is above the
+        tolerance: the numbers are those of a mesh too coarse for the solution), or Ipopt's
+        return status (e.g. ``"Infeasible_Problem_Detected"``,
         ``"Maximum_Iterations_Exceeded"``) when it did not converge.
     cost : float
-        ``J = 1/2 ∫ (x'Qx + u'Ru) dt + 1/2 x(T)' S x(T)``, the running part by the
-        collocation quadrature.
+        ``J``: the running cost by the collocation quadrature plus the terminal cost
+        (``1/2 x(T)' S x(T)``, ``cost.mayer``, ``cost.time`` times the final time).
     t : ndarray, shape (m,)
     x : ndarray, shape (m, nx)
     u : ndarray, shape (m, nu)
@@ -55,6 +58,17 @@ class OptimalSolution:
         The solver settings used.
     convergence, indirect : dict or None
         Mesh-convergence and indirect (TPBVP) cross-checks, when run.
+    ipopt_status : str
+        Ipopt's own return status.
+    mesh_error : dict
+        The mesh error estimate (:mod:`ocp_chained.optimal.mesh`): ``estimate`` (what the
+        status compares with ``tolerance``), ``refers_to``, ``worst_interval``,
+        ``bound_violation`` and the per-interval ``intervals`` array.
+    tf : float
+        The final time (an NLP variable for a free final time).
+    refinement : list of dict or None
+        The mesh-refinement history, one entry per round (``N``, ``estimate``, ``cost``,
+        ``iterations``, ``status``), when the mesh was refined.
     nlp : dict
         Raw NLP vectors ``x``, ``lam_x``, ``lam_g`` and a ``layout`` key, for warm starts
         of a solver with the same layout.
@@ -81,11 +95,20 @@ class OptimalSolution:
     convergence: dict | None = None
     indirect: dict | None = None
     nlp: dict = field(default_factory=dict, repr=False)
+    ipopt_status: str = ""
+    mesh_error: dict = field(default_factory=dict, repr=False)
+    tf: float = float("nan")
+    refinement: list | None = None
 
     @property
     def success(self):
-        """Whether Ipopt converged (``status == "optimal"``)."""
+        """Whether the solution is certified optimal (``status == "optimal"``)."""
         return self.status == "optimal"
+
+    @property
+    def converged(self):
+        """Whether Ipopt converged (``"optimal"`` or ``"mesh_unresolved"``)."""
+        return self.ipopt_status == "Solve_Succeeded"
 
     def __repr__(self):
         return (f"<OptimalSolution {self.problem!r}: {self.status}, cost={self.cost:.12g}, "

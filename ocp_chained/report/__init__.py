@@ -16,6 +16,8 @@ from ..gramians import ucc_report
 from ..io import atomic_write_bytes, atomic_write_text
 from .figures import build_figures, riccati_eigenvalues
 from .html import render
+from .sampled import sampled_report
+from .switching import robustness_for_report, switching_figures, switching_section
 
 __all__ = ["report", "ucc_for_report"]
 
@@ -45,6 +47,8 @@ def report(comparison, out_dir, progress=None, timestamp=None):
     pathlib.Path
         The path of ``report.html``.
     """
+    if comparison.problem.simulation["integrator"] == "fixed":  # sampled-data laws: their own page
+        return sampled_report(comparison, out_dir, progress, timestamp)
     say = progress or (lambda msg: None)
     out = Path(out_dir)
     comp = comparison
@@ -53,6 +57,10 @@ def report(comparison, out_dir, progress=None, timestamp=None):
     say("figures")
     eigen = riccati_eigenvalues(comp)
     figures = build_figures(comp, eigen, ucc)
+    grid = robustness_for_report(comp)  # hybrid laws on a problem with a two-parameter box
+    if grid is not None:
+        say("robustness over the uncertainty box")
+    figures += switching_figures(comp, grid)
     opt = comp.optimal
     j_opt = running_cost_history(comp.problem, opt.t, opt.x, opt.u)
     gap_times = {name: gap_time(r.trajectory.t, r.trajectory.running_cost, opt.t, j_opt)
@@ -62,4 +70,5 @@ def report(comparison, out_dir, progress=None, timestamp=None):
     write_comparison(comp, out)
     for k, fig in enumerate(figures, 1):
         atomic_write_bytes(out / f"figure{k:02d}_{fig.key}.png", fig.png)
-    return atomic_write_text(out / "report.html", render(comp, figures, gap_times, eigen, ucc, stamp))
+    return atomic_write_text(out / "report.html", render(comp, figures, gap_times, eigen, ucc, stamp,
+                                                         switching_section(comp, grid)))

@@ -107,7 +107,8 @@ def optimum_section(comp):
     rows = [("status", f'<span class="{status_cls}">{html.escape(o.status)}</span>'),
             ("optimal cost J*", _fmt(o.cost, 10)), ("Ipopt iterations", str(o.iterations)),
             ("mesh", html.escape(", ".join(f"{k} = {v}" for k, v in o.mesh.items())))]
-    rows += [(f"PMP {k.replace('_', ' ')}", _fmt(v)) for k, v in o.pmp.items()]
+    rows += [(f"PMP {k.replace('_', ' ')}", _fmt(v)) for k, v in o.pmp.items()
+             if not isinstance(v, (list, dict))]  # lists (e.g. constrained arcs): not a scalar cell
     for label, data in (("mesh convergence", o.convergence), ("indirect cross-check", o.indirect)):
         if data:
             rows += [(f"{label}: {k.replace('_', ' ')}", _fmt(v)) for k, v in data.items()
@@ -127,7 +128,8 @@ def laws_section(comp):
         m = res.metrics
         gap = "—" if m.gap is None else f"{100 * m.gap:+.3f} %"
         rows.append([f"<b>{html.escape(name)}</b>", html.escape(res.law.title), _fmt(m.cost, 8), gap,
-                     _fmt(m.residue_l2), _fmt(m.residue_max), _fmt(m.residue0), _fmt(m.final_error),
+                     *((_fmt(m.residue_l2), _fmt(m.residue_max), _fmt(m.residue0))
+                       if comp.residue_note is None else ("n/a",) * 3), _fmt(m.final_error),
                      _fmt(m.rate, 4), html.escape(res.trajectory.status)])
     header = ["law", "description", "cost J", "gap to J*", "∫‖E‖² dt", "max ‖E‖²", "‖E(t0)‖²",
               "‖x(tf)‖", "rate", "status"]
@@ -215,10 +217,10 @@ def analysis_section(eigen, ucc):
             + _table(["item", "value"], rows, left=2) + "</section>")
 
 
-def render(comp, figures, gap_times, eigen, ucc, timestamp):
-    """The report page as a string."""
+def render(comp, figures, gap_times, eigen, ucc, timestamp, family=""):
+    """The report page as a string (``family``: an HTML section of a law family, after the reading)."""
     title = f"Optimality comparison — {comp.problem.name}"
-    body = (summary_section(comp, gap_times) + "\n" + problem_section(comp) + "\n"
+    body = (summary_section(comp, gap_times) + "\n" + family + problem_section(comp) + "\n"
             + optimum_section(comp) + "\n" + laws_section(comp) + "\n" + analysis_section(eigen, ucc) + "\n"
             + figures_section(figures))
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
