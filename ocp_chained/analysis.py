@@ -15,7 +15,7 @@ Everything is one CasADi Function, built once per (problem, law) and mapped over
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -26,7 +26,7 @@ from .gramians import gramian, nominal_system
 __all__ = ["LawMetrics", "residue_function", "residue", "law_metrics", "convergence_rate",
            "linearisation_controllable",
            "running_cost_history", "cost_split", "gap_time", "segment_metrics", "window_error",
-           "chattering"]
+           "chattering", "settling_times"]
 
 
 def residue_function(problem, law=None):
@@ -73,19 +73,35 @@ def residue(problem, law, traj, riccati):
     problem : Problem
     law : FeedbackLaw
     traj : Trajectory
-        From :func:`ocp_chained.simulate.simulate` with this law.
+        From :func:`ocp_chained.simulate.simulate` with this law (a hybrid law's modes are
+        taken from ``traj.modes`` and ``traj.switch_times``).
     riccati : object
         With vectorised ``P(t)`` and ``Pdot(t)`` (``(K, n, n)``), e.g. from
         :func:`ocp_chained.riccati.solve_riccati`.
     """
     K = traj.t.size
-    fn = residue_function(problem, law).map(K)
     P = np.asarray(riccati.P(traj.t)).reshape(K, problem.nx, problem.nx)
     Pd = np.asarray(riccati.Pdot(traj.t)).reshape(K, problem.nx, problem.nx)
-    # a mapped matrix input is the horizontal concatenation [P(t_1), ..., P(t_K)]
-    Pm, Pdm = np.hstack(list(P)), np.hstack(list(Pd))
-    E = fn(traj.t.reshape(1, -1), traj.x.T, traj.xhat.T, traj.xd.T, Pm, Pdm)
-    return np.array(E).T
+    modes = getattr(law, "modes", None)
+    if not modes or not traj.modes:
+        fn = residue_function(problem, law).map(K)
+        # a mapped matrix input is the horizontal concatenation [P(t_1), ..., P(t_K)]
+        Pm, Pdm = np.hstack(list(P)), np.hstack(list(Pd))
+        E = fn(traj.t.reshape(1, -1), traj.x.T, traj.xhat.T, traj.xd.T, Pm, Pdm)
+        return np.array(E).T
+    # a hybrid law: each grid point with the mode active there (a switch applies from t_s on)
+    starts = np.array((traj.t[0],) + tuple(traj.switch_times))
+    active = np.searchsorted(starts, traj.t, side="right") - 1
+    E = np.empty((K, problem.nx))
+    for k, mode in enumerate(traj.modes):
+        sel = active == k
+        m = int(sel.sum())
+        if not m:
+            continue
+        fn = residue_function(problem, replace(law, fn=modes[mode])).map(m)
+        E[sel] = np.array(fn(traj.t[sel].reshape(1, -1), traj.x[sel].T, traj.xhat[sel].T,
+                             traj.xd[sel].T, np.hstack(list(P[sel])), np.hstack(list(Pd[sel])))).T
+    return E
 
 
 def convergence_rate(t, x, floor=1e-10, window=(0.5, 1.0)):
@@ -130,6 +146,16 @@ class LawMetrics:
         ``max_t ||u(t)||`` (on the output grid, which holds a hybrid law's switching times).
     switch_times : list of float
         Switching times of a hybrid law (empty otherwise).
+    settling : list
+        Per state, the 2 % settling time: after it ``|x_i - target_i|`` stays within 2 % of its
+        initial value (of its peak where it starts at the target); ``None`` if the run ends
+        outside the band (:func:`settling_times`).
+    input_min, input_max : list of float
+        Per input, the extremes of ``u_j(t)`` (e.g. the thrust range of a vehicle).
+    singular_distance : float or None
+        ``min_t |g(t, x)|`` of a law with a singular surface ``g = 0`` (``FeedbackLaw.singular``).
+    stop_time : float or None
+        Where the run stopped on the singular surface (status ``"singular"``).
     """
 
     cost: float
@@ -142,22 +168,56 @@ class LawMetrics:
     peak_state: float = float("nan")
     peak_input: float = float("nan")
     switch_times: list = None
+    settling: list = None
+    input_min: list = None
+    input_max: list = None
+    singular_distance: float | None = None
+    stop_time: float | None = None
 
     def as_dict(self):
         return dict(self.__dict__)
 
 
-def law_metrics(traj, E, optimal_cost=None):
-    """:class:`LawMetrics` of a trajectory with residue ``E`` (array ``(K, n)``)."""
+def law_metrics(traj, E, optimal_cost=None, target=None, law=None):
+    """:class:`LawMetrics` of a trajectory with residue ``E`` (array ``(K, n)``).
+
+    ``target`` (array ``(K, n)``, default 0) is the state the problem drives ``x`` to (its
+    ``cost.x_ref``, :meth:`Problem.state_target`): the final error, rate and settling times are of
+    ``x - target``. ``law`` supplies a singular surface's distance, where it has one.
+    """
     e2 = np.sum(np.asarray(E) ** 2, axis=1)
     gap = None if optimal_cost is None else float(traj.cost / optimal_cost - 1.0)
+    err = traj.x if target is None else traj.x - target
+    sing = getattr(law, "singular", None)
+    dist = None if sing is None else \
+        float(np.min(np.abs(np.array(sing.map(traj.t.size)(traj.t.reshape(1, -1), traj.x.T)))))
     return LawMetrics(cost=float(traj.cost), gap=gap,
                       residue_l2=float(trapezoid(e2, traj.t)), residue_max=float(e2.max()),
-                      residue0=float(e2[0]), final_error=float(np.linalg.norm(traj.x[-1])),
-                      rate=convergence_rate(traj.t, traj.x),
+                      residue0=float(e2[0]), final_error=float(np.linalg.norm(err[-1])),
+                      rate=convergence_rate(traj.t, err),
                       peak_state=float(np.linalg.norm(traj.x, axis=1).max()),
                       peak_input=float(np.linalg.norm(traj.u, axis=1).max()),
-                      switch_times=list(traj.switch_times))
+                      switch_times=list(traj.switch_times),
+                      settling=settling_times(traj.t, err) if traj.status in ("ok", "singular") else None,
+                      input_min=np.min(traj.u, axis=0).tolist(), input_max=np.max(traj.u, axis=0).tolist(),
+                      singular_distance=dist, stop_time=traj.stop_time)
+
+
+def settling_times(t, e, band=0.02):
+    """Per column of ``e`` (an error, ``(K, n)``): the first time after which ``|e_i|`` stays
+    within ``band`` times ``|e_i(t0)|`` (times ``max |e_i|`` where ``e_i(t0) = 0``); ``0`` for a
+    column that is identically 0, ``None`` where the last sample is still outside the band."""
+    t, e = np.asarray(t), np.abs(np.asarray(e))
+    out = []
+    for col in e.T:
+        scale = col[0] if col[0] > 0 else col.max()
+        if not scale > 0:
+            out.append(0.0)
+            continue
+        outside = np.flatnonzero(col > band * scale)
+        out.append(None if outside.size and outside[-1] == col.size - 1 else
+                   float(t[outside[-1] + 1]) if outside.size else float(t[0]))
+    return out
 
 
 def linearisation_controllable(problem, tol=1e-10):
@@ -185,9 +245,10 @@ def running_cost_history(problem, t, x, u):
 def cost_split(problem, t, x, u, cumulative=False):
     """The running cost's state part ``1/2 ∫ x'Qx`` and control part ``1/2 ∫ u'Ru`` (trapezoid).
 
-    With ``cumulative=True`` both are arrays over ``t``; otherwise their final values.
+    With ``cumulative=True`` both are arrays over ``t``; otherwise their final values. With
+    targets ``cost.x_ref``, ``cost.u_ref`` the parts are of ``x - x_ref`` and ``u - u_ref``.
     """
-    x, u = np.asarray(x), np.asarray(u)
+    x, u = np.asarray(x) - problem.state_target(t), np.asarray(u) - problem.input_target(t)
     parts = [cumulative_trapezoid(0.5 * np.einsum("ki,ij,kj->k", a, W, a), t, initial=0.0)
              for a, W in ((x, problem.Q), (u, problem.R))]
     return tuple(parts) if cumulative else (float(parts[0][-1]), float(parts[1][-1]))

@@ -8,13 +8,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import sys
 import time
 import tomllib
 
 from . import __version__
-from .compare import compare, write_comparison
-from .io import write_solution
+from .compare import compare, run_status, write_comparison
+from .io import ResultFolder, write_solution
 from .laws import law_names
 from .optimal import solve_optimal
 from .presets import load_preset
@@ -23,6 +25,8 @@ from .report import report
 from .resources import builtin_names, builtin_path
 
 EXIT_OK, EXIT_USAGE, EXIT_NOT_CONVERGED = 0, 2, 3
+REPORT_BYTES = 20 << 20
+"""A generous size of a comparison's or report's files (checked free before computing)."""
 
 
 class UsageError(Exception):
@@ -45,6 +49,8 @@ def parse_sets(items, option="--set", example="horizon.tf=3"):
             value = json.loads(text)
         except json.JSONDecodeError:
             value = text
+        except RecursionError:
+            raise UsageError(f"{option} {key.strip()}: the value is nested too deeply") from None
         out[key.strip()] = value
     return out
 
@@ -68,7 +74,7 @@ def cmd_list(args):
 
 def cmd_show(args):
     problem = load_problem(args.problem, parse_sets(args.set))
-    print(problem.to_json())
+    print(problem.to_toml() if args.format == "toml" else problem.to_json(), end="" if args.format == "toml" else "\n")
     return EXIT_OK
 
 
@@ -93,10 +99,12 @@ def _print_summary(sol):
           + (f", H(T) + dPhi/dT {_fmt(pmp['free_time_transversality'])}"
              if pmp.get("free_time_transversality") is not None else ""))
     if pmp.get("constrained_arcs"):
-        print(f"  constrained arcs (excluded from the costate residual): "
+        print("  constrained arcs (excluded from the costate residual): "
               + ", ".join(f"[{a:.6g}, {b:.6g}]" for a, b in pmp["constrained_arcs"]))
     conv = sol.convergence
-    if conv is not None:
+    if conv is not None and conv.get("status") == "skipped":
+        print(f"  mesh convergence: skipped ({conv['reason']})")
+    elif conv is not None:
         print(f"  mesh convergence: N = {conv['N']}, |J_N - J_2N| = {_fmt(conv['error_estimate'])} "
               f"(relative {_fmt(conv['relative_error_estimate'])}), max state difference "
               f"{_fmt(conv['state_error_estimate'])}, observed order "
@@ -117,24 +125,30 @@ def cmd_solve(args):
     preset = load_preset(args.solver)
     checks = not args.no_checks
     ipopt = parse_sets(args.ipopt, "--ipopt", "mu_strategy=adaptive")
-    sol = solve_optimal(problem, solver=preset, verbose=not args.quiet, convergence=checks,
-                        indirect=checks, refine=args.refine, ipopt=ipopt or None,
-                        progress=_progress(args.quiet))
-    paths = write_solution(sol, args.out)
+    with ResultFolder(args.out, expected_bytes=_solution_bytes(problem, preset)) as folder:
+        sol = solve_optimal(problem, solver=preset, verbose=not args.quiet, convergence=checks,
+                            indirect=checks, refine=args.refine, ipopt=ipopt or None,
+                            progress=_progress(args.quiet))
+        paths = write_solution(sol, folder)
     _print_summary(sol)
     print("  wrote " + ", ".join(str(p_) for p_ in paths))
-    _say_unresolved(sol)
+    _say_uncertified(sol)
     return EXIT_OK if sol.success else EXIT_NOT_CONVERGED
 
 
-def _say_unresolved(sol):
-    """One line on stderr when Ipopt converged but the mesh is too coarse for the solution."""
-    if sol.status == "mesh_unresolved":
-        err = sol.mesh_error
-        a, b = err["worst_interval"]
-        print(f"ocp-chained: mesh_unresolved: the mesh error estimate {err['estimate']:.2e} exceeds the "
-              f"tolerance {err['tolerance']:.1e} (worst on [{a:.6g}, {b:.6g}]); refine the mesh "
-              f"(--refine, or --solver accurate) or raise mesh.N", file=sys.stderr)
+def _solution_bytes(problem, preset):
+    """About the size of solution.json + .npz: t, x, u, lam at every point of the mesh."""
+    N = problem.mesh.get("N", preset.N) if problem.grid is None else problem.grid.size - 1
+    degree = problem.mesh.get("degree", preset.degree)
+    return 8 * (N * (degree + 1) + 1) * (1 + 2 * problem.nx + problem.nu) + 65536
+
+
+def _say_uncertified(sol):
+    """One line on stderr when Ipopt converged but the certificate does not hold."""
+    if sol.converged and not sol.success:
+        advice = ("; refine the mesh (--refine, or --solver accurate) or raise mesh.N"
+                  if sol.status == "mesh_unresolved" else "")
+        print(f"ocp-chained: {sol.status}: {sol.status_reason}{advice}", file=sys.stderr)
 
 
 def _progress(quiet):
@@ -152,8 +166,7 @@ def _law_list(text):
     return names or None
 
 
-def _comparison(args):
-    problem = load_problem(args.problem, parse_sets(args.set))
+def _comparison(args, problem):
     comp = compare(problem, laws=_law_list(args.laws), solver=args.solver,
                    progress=_progress(args.quiet), checks=not args.no_checks,
                    guess_law=args.guess_law)
@@ -168,26 +181,35 @@ def _print_comparison(comp):
     print(f"{comp.problem.name}: optimum {opt.status}, J* = {opt.cost:.10g} "
           f"({opt.iterations} Ipopt iterations, {opt.mesh['scheme']} d = {opt.mesh['degree']}, "
           f"N = {opt.mesh['N']})")
-    width = max(len(n) for n in comp.laws)
+    width = max(len(n) for n in [*comp.laws, *comp.not_applicable, "law"])
     print(f"  {'law':{width}s}  {'cost J':>12s}  {'gap':>10s}  {'∫|E|² dt':>11s}  {'max |E|²':>11s}  "
-          f"{'|x(tf)|':>10s}")
+          f"{'|x(tf)|':>10s}  status")
     for name, res in comp.laws.items():
         m = res.metrics
+        status, when, reason = run_status(res.trajectory)
+        if status != "ok":
+            status += (f" at t = {when:.6g}" if when is not None else "") + f" ({reason})"
         print(f"  {name:{width}s}  {m.cost:12.6g}  {100 * m.gap:+9.3f}%  {m.residue_l2:11.4g}  "
-              f"{m.residue_max:11.4g}  {m.final_error:10.3g}")
+              f"{m.residue_max:11.4g}  {m.final_error:10.3g}  {status}")
+    for name, reason in comp.not_applicable.items():
+        print(f"  {name:{width}s}  not applicable: {reason}")
 
 
 def cmd_compare(args):
-    comp = _comparison(args)
-    paths = write_comparison(comp, args.out)
+    problem = load_problem(args.problem, parse_sets(args.set))
+    with ResultFolder(args.out, expected_bytes=REPORT_BYTES) as folder:  # checked and locked first
+        comp = _comparison(args, problem)
+        paths = write_comparison(comp, folder)
     _print_comparison(comp)
     print("  wrote " + ", ".join(str(p_) for p_ in paths))
     return EXIT_OK if comp.optimal.success else EXIT_NOT_CONVERGED
 
 
 def cmd_report(args):
-    comp = _comparison(args)
-    path = report(comp, args.out, progress=_progress(args.quiet))
+    problem = load_problem(args.problem, parse_sets(args.set))
+    with ResultFolder(args.out, expected_bytes=REPORT_BYTES) as folder:  # checked and locked first
+        comp = _comparison(args, problem)
+        path = report(comp, folder, progress=_progress(args.quiet))
     _print_comparison(comp)
     print(f"  wrote {path}")
     return EXIT_OK if comp.optimal.success else EXIT_NOT_CONVERGED
@@ -227,6 +249,9 @@ def build_parser():
     p = sub.add_parser("show", help="print a validated problem with its defaults resolved",
                        description="Validate a problem and print it, defaults resolved, as JSON.")
     _add_problem_args(p)
+    p.add_argument("--format", choices=("json", "toml"), default="json",
+                   help="JSON (default) or TOML; either, saved to a .json or .toml file, loads back "
+                        "to the same problem")
     p.set_defaults(func=cmd_show)
     p = sub.add_parser("solve", help="solve a problem by direct collocation (the true optimum)",
                        description="Solve a problem by direct collocation and Ipopt; write "
@@ -276,6 +301,10 @@ def main(argv=None):
             parser.print_help()
             return EXIT_USAGE
         return args.func(args)
+    except BrokenPipeError:  # e.g. `ocp-chained show X | head`: stop quietly, like other tools
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     except (UsageError, ValueError, OSError) as exc:
         print(f"ocp-chained: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE

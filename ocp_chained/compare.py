@@ -11,20 +11,20 @@ from __future__ import annotations
 import inspect
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from .analysis import LawMetrics, law_metrics, linearisation_controllable, residue
 from .compare_sampled import compare_sampled
-from .io import atomic_write_json, atomic_write_npz
-from .laws import applicable_laws, law_factory, make_law
+from .io import ResultFolder
+from .laws import HybridLaw, applicable_laws, law_factory, make_law
 from .models.uncertain import uncertainty_violations
 from .optimal import solve_optimal
 from .riccati import solve_riccati
 from .simulate import Simulator, Trajectory
 
-__all__ = ["Comparison", "LawResult", "compare", "uncertainty_warnings", "write_comparison"]
+__all__ = ["Comparison", "LawResult", "compare", "run_status", "undefined_law", "uncertainty_warnings",
+           "write_comparison"]
 
 
 @dataclass
@@ -67,6 +67,9 @@ class Comparison:
         guarantee does not cover it).
     residue_note : str or None
         Why the optimality residue is not meaningful for this problem, if it is not.
+    not_applicable : dict
+        Law name -> why it was not simulated (:func:`undefined_law`); such a law has no
+        :class:`LawResult` in ``laws``.
     """
 
     problem: object
@@ -77,6 +80,7 @@ class Comparison:
     guess_law: str | None = None
     warnings: list = field(default_factory=list)
     residue_note: str | None = None
+    not_applicable: dict = field(default_factory=dict)
 
     def summary(self):
         """The ``comparison.json`` content (the result-folder contract of docs/design.md)."""
@@ -95,8 +99,10 @@ class Comparison:
         for name, res in self.laws.items():
             entry = res.metrics.as_dict()
             entry["title"] = res.law.title
-            entry["status"] = res.trajectory.status
+            entry["status"], entry["status_time"], entry["status_reason"] = run_status(res.trajectory)
             out["laws"][name] = entry
+        for name, reason in self.not_applicable.items():
+            out["laws"][name] = {"status": "not applicable", "status_time": None, "status_reason": reason}
         return out
 
     def arrays(self):
@@ -113,11 +119,11 @@ class Comparison:
 
 
 def write_comparison(comp, out_dir):
-    """Write ``comparison.json`` and ``comparison.npz`` into ``out_dir`` (atomically)."""
-    out = Path(out_dir)
-    atomic_write_json(out / "comparison.json", comp.summary())
-    atomic_write_npz(out / "comparison.npz", **comp.arrays())
-    return out / "comparison.json", out / "comparison.npz"
+    """Write ``comparison.json`` and ``comparison.npz`` into ``out_dir``: a path (the run's
+    result folder, committed here) or a :class:`~ocp_chained.io.ResultFolder` the caller commits."""
+    with ResultFolder.use(out_dir) as folder:
+        return (folder.write_json("comparison.json", comp.summary()),
+                folder.write_npz("comparison.npz", **comp.arrays()))
 
 
 def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, progress=None,
@@ -168,8 +174,11 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
     built = [make_law(name, problem, **_shared(name, riccati)) for name in names]
     if guess_law is not None and guess_law not in names:
         raise ValueError(f"--guess-law: {guess_law!r} is not among the compared laws {names}")
+    not_applicable = {law.name: why for law in built if (why := undefined_law(problem, law)) is not None}
+    if guess_law in not_applicable:
+        raise ValueError(f"--guess-law: {guess_law!r} is not applicable here: {not_applicable[guess_law]}")
     runs = {}
-    for law in built:
+    for law in (law for law in built if law.name not in not_applicable):
         say(f"law {law.name}: closed-loop simulation and residue")
         t0 = time.perf_counter()
         traj = Simulator(problem, law).run(n_points=n_points)
@@ -184,10 +193,46 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
     optimal = solve_optimal(problem, solver=solver, convergence=checks, indirect=checks, guess=guess,
                             **solve_options)
     times["optimal_s"] = time.perf_counter() - t0
-    results = {name: LawResult(law, traj, E, law_metrics(traj, E, optimal.cost))
+    results = {name: LawResult(law, traj, E, law_metrics(traj, E, optimal.cost, problem.state_target(traj.t), law))
                for name, (law, traj, E) in runs.items()}
     return Comparison(problem, optimal, results, riccati, times, guess_law,
-                      uncertainty_warnings(problem), _residue_note(problem))
+                      uncertainty_warnings(problem), _residue_note(problem), not_applicable)
+
+
+def undefined_law(problem, law, samples=9):
+    """Why ``law`` cannot run on ``problem`` (``None`` when it can): its output is not finite
+    at the initial state at some of ``samples`` times of the horizon (e.g. a law that divides
+    by a reference input that vanishes), so it is reported as not applicable instead of
+    being simulated into NaN."""
+    fn = law.fn
+    if isinstance(law, HybridLaw):  # the mode it starts in, at the start (later modes see other states)
+        samples, fn = 1, law.modes[law.segments(problem.t0, problem.x0)[0][0]]
+    t = problem.t0 + (problem.tf - problem.t0) * np.linspace(0.0, 1.0, samples)
+    xd = problem.reference_state(t) if problem.nxd else np.zeros((samples, 0))
+    xh = law.observer.x0 if law.observer is not None else np.zeros(0)
+    U = np.asarray(fn.map(samples)(t.reshape(1, -1), np.tile(problem.x0[:, None], samples),
+                                   np.tile(np.asarray(xh, float)[:, None], samples), xd.T))
+    bad = np.flatnonzero(~np.all(np.isfinite(U), axis=0))
+    if not bad.size:
+        return None
+    return (f"the law's output is not finite at t = {t[bad[0]]:.6g} (x = x0): it is not defined for this "
+            "problem (e.g. it divides by a reference input that vanishes)")
+
+
+def run_status(traj):
+    """``(status, time, reason)`` of a closed-loop run: ``"ok"``; ``"singular"`` (the law's
+    singular surface was reached at ``time``); ``"diverged"`` (the state or input became
+    non-finite or too large at ``time``); ``"failed"`` (the integrator gave up; ``reason``)."""
+    status = traj.status
+    if status == "ok":
+        return "ok", None, ""
+    if status == "singular":
+        return "singular", getattr(traj, "stop_time", None), "the law's singular surface was reached"
+    if status == "diverged":
+        return "diverged", getattr(traj, "diverged_at", None), "a state or the input became non-finite or too large"
+    finite = np.flatnonzero(np.all(np.isfinite(traj.x), axis=1))
+    when = float(traj.t[finite[-1]]) if finite.size else None
+    return "failed", when, status
 
 
 def uncertainty_warnings(problem):

@@ -58,17 +58,18 @@ def sampled_metrics(problem, traj, optimal_cost=None):
     -------
     dict
         JSON-ready: ``status, diverged_at, h, cost, segment_cost, gap, peak_u, peak_x1,
-        chattering, segments`` and, for a sine reference, ``tracking_max, tracking_rms``.
+        chattering, segments`` and, for a sine reference, ``tracking_max, tracking_rms``;
+        costs are ``None`` where the run diverged before their end.
     """
     p = problem
     ref = p.output_reference
     until = p.simulation.get("optimum_until")
     out = {"status": traj.status, "diverged_at": traj.diverged_at, "h": traj.h, "steps": traj.steps,
-           "cost": float(traj.cost)}
+           "cost": float(traj.cost) if np.isfinite(traj.cost) else None}   # None: diverged
     seg_cost = None
     if until is not None and traj.t[-1] >= until - 1e-9:
         seg_cost = float(np.interp(until, traj.t, traj.running_cost))
-    out["segment_cost"] = seg_cost if seg_cost is not None else float("inf")
+    out["segment_cost"] = seg_cost   # None: diverged before the segment's end
     out["gap"] = None if optimal_cost is None or seg_cost is None else float(seg_cost / optimal_cost - 1.0)
     out["peak_u"] = [float(v) for v in traj.peak_u]
     out["peak_x1"] = float(np.abs(traj.x_peak[:, 0]).max())
@@ -175,8 +176,9 @@ class SampledComparison:
             res = [s["residual"] for s in m["segments"] if s["residual"] is not None]
             resid = max(res) if res else m.get("tracking_max")
             gap = f"{100 * m['gap']:+9.2f}%" if m["gap"] is not None else f"{'-':>10s}"
-            lines.append(f"  {name:{width}s}  {status:>14s}  {m['segment_cost']:11.5g}  {gap}  "
-                         f"{(resid if resid is not None else float('nan')):10.3g}  {max(m['peak_u']):9.3g}  "
+            cost = f"{m['segment_cost']:11.5g}" if m["segment_cost"] is not None else f"{'-':>11s}"
+            resid = f"{resid:10.3g}" if resid is not None else f"{'-':>10s}"
+            lines.append(f"  {name:{width}s}  {status:>14s}  {cost}  {gap}  {resid}  {max(m['peak_u']):9.3g}  "
                          f"{m['chattering']:9.3g}")
         return lines
 

@@ -1,8 +1,24 @@
-"""Result files: atomic writes and the ``solution.json`` / ``solution.npz`` schema.
+"""Result files: result folders written as one unit, and the ``solution.json`` schema.
 
-Every file is written to a temporary file in the target folder, flushed to disk and moved
-into place with :func:`os.replace`, so a reader never sees a half-written file and an
-interrupted run leaves the previous file intact.
+A run's files form one unit (:class:`ResultFolder`):
+
+1. The folder is checked before any computing (it exists or can be created, is a folder,
+   is writable, has room for the estimated output) and locked (``.ocp-chained.lock``,
+   ``flock``): a second run into the same folder at the same time exits with an error
+   saying the folder is in use, rather than mixing its files with the first run's.
+2. Each file is written to a temporary file ``.NAME.RUN.tmp`` in the folder and flushed.
+3. A journal ``.ocp-chained.journal`` (written atomically) names the run, every file with
+   its SHA-256, and the previous run's files that the new run does not have.
+4. The temporary files are moved into place (:func:`os.replace`), the previous run's other
+   files removed, and ``manifest.json`` (run id and the SHA-256 of every file) written
+   last; then the journal is removed.
+
+A run killed (or failing, e.g. on a full disk) before step 3 leaves the previous run
+complete, with its manifest; one killed after it is completed by the next access
+(:func:`verify_result` or the next run into the folder: the journal is rolled forward).
+Temporary files of dead runs are removed by the next run. A reader checks a folder with
+:func:`verify_result`, which names the run and says whether every file matches the
+manifest.
 
 ``solution.json`` (see docs/design.md): ``problem``, ``status``, ``cost``, ``iterations``,
 ``build_time_s``, ``solve_time_s``, ``mesh`` {``N``, ``degree``, ``scheme``}, ``pmp``
@@ -17,20 +33,28 @@ when it converged *and* the mesh error estimate met the tolerance), ``final_time
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import hashlib
 import io
 import json
 import math
 import os
+import shutil
 import uuid
 from pathlib import Path
 
 import numpy as np
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_write_npz",
-           "solution_record", "write_solution", "SOLUTION_JSON", "SOLUTION_NPZ"]
+           "ResultFolder", "verify_result", "solution_record", "write_solution", "SOLUTION_JSON",
+           "SOLUTION_NPZ", "MANIFEST"]
 
 SOLUTION_JSON = "solution.json"
 SOLUTION_NPZ = "solution.npz"
+MANIFEST = "manifest.json"
+_LOCK = ".ocp-chained.lock"
+_JOURNAL = ".ocp-chained.journal"
 
 
 def atomic_write_bytes(path, data):
@@ -75,14 +99,243 @@ def _plain(obj):
 
 def atomic_write_json(path, obj):
     """Write ``obj`` as indented JSON atomically (NaN and infinities become ``null``)."""
-    return atomic_write_text(path, json.dumps(_plain(obj), indent=2, allow_nan=False) + "\n")
+    return atomic_write_bytes(path, _json_bytes(obj))
 
 
 def atomic_write_npz(path, **arrays):
     """Write ``arrays`` to an ``.npz`` file atomically."""
+    return atomic_write_bytes(path, _npz_bytes(arrays))
+
+
+def _json_bytes(obj):
+    return (json.dumps(_plain(obj), indent=2, allow_nan=False) + "\n").encode("utf-8")
+
+
+def _npz_bytes(arrays):
     buf = io.BytesIO()
     np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
-    return atomic_write_bytes(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def _fsync_dir(path):
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _sha256(path):
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+class ResultFolder:
+    """The files of one run, written into ``path`` as one unit (module docstring).
+
+    Parameters
+    ----------
+    path : path-like
+        The result folder (created, with its parents, if missing).
+    expected_bytes : int, default 0
+        The estimated size of the run's files: the folder must have at least twice that
+        free (old and new files coexist until the commit).
+
+    Raises
+    ------
+    ValueError
+        ``"--out: ..."`` when the folder cannot be used (not a folder, not writable, too
+        little room, in use by another run). Raised before any computing.
+
+    Examples
+    --------
+    >>> with ResultFolder("out") as folder:            # doctest: +SKIP
+    ...     folder.write_json("solution.json", record)
+    ...     folder.write_npz("solution.npz", t=t, x=x)
+    (committed on leaving the block; nothing of this run is kept if it raises)
+    """
+
+    def __init__(self, path, expected_bytes=0):
+        self.path = Path(path)
+        if self.path.exists() and not self.path.is_dir():
+            raise ValueError(f"--out: {str(self.path)!r} exists and is not a folder")
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ValueError(f"--out: cannot create {str(self.path)!r}: {exc.strerror}") from None
+        if not os.access(self.path, os.W_OK | os.X_OK):
+            raise ValueError(f"--out: {str(self.path)!r} is not writable")
+        free = shutil.disk_usage(self.path).free
+        need = 2 * int(expected_bytes) + (1 << 16)
+        if free < need:
+            raise ValueError(f"--out: {str(self.path)!r} has {free} bytes free; this run needs about {need}")
+        try:
+            self._lock = os.open(self.path / _LOCK, os.O_CREAT | os.O_RDWR, 0o644)
+        except OSError as exc:
+            raise ValueError(f"--out: cannot lock {str(self.path)!r}: {exc.strerror}") from None
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(self._lock)
+            raise ValueError(f"--out: {str(self.path)!r} is in use by another ocp-chained run "
+                             "(wait for it to finish, or choose another folder)") from None
+        self.run_id = uuid.uuid4().hex
+        self._staged = {}  # name -> (temporary path, sha256)
+        self._closed = False
+        _recover(self.path)
+
+    # -- staging ---------------------------------------------------------------------------
+    def write_bytes(self, name, data):
+        """Stage ``data`` as the file ``name`` of this run; returns its final path."""
+        if self._closed:
+            raise ValueError("the result folder was already committed or abandoned")
+        if "/" in name or name.startswith(".") or name in (MANIFEST, _LOCK, _JOURNAL):
+            raise ValueError(f"result file name {name!r}: expected a plain file name")
+        tmp = self.path / f".{name}.{self.run_id}.tmp"
+        try:
+            with open(tmp, "xb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+        except OSError as exc:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            raise OSError(exc.errno, f"cannot write {self.path / name}: {exc.strerror}; the previous "
+                                     "result in the folder is unchanged") from None
+        self._staged[name] = (tmp, hashlib.sha256(data).hexdigest())
+        return self.path / name
+
+    def write_text(self, name, text):
+        """Stage UTF-8 ``text`` as ``name``."""
+        return self.write_bytes(name, text.encode("utf-8"))
+
+    def write_json(self, name, obj):
+        """Stage ``obj`` as indented JSON (NaN and infinities become ``null``)."""
+        return self.write_bytes(name, _json_bytes(obj))
+
+    def write_npz(self, name, **arrays):
+        """Stage ``arrays`` as an ``.npz`` file."""
+        return self.write_bytes(name, _npz_bytes(arrays))
+
+    # -- commit ----------------------------------------------------------------------------
+    def commit(self):
+        """Make the staged files the folder's result (steps 3-4 of the module docstring)."""
+        if self._closed:
+            raise ValueError("the result folder was already committed or abandoned")
+        previous = _manifest_files(self.path)
+        journal = {"run": self.run_id, "files": {n: sha for n, (_, sha) in self._staged.items()},
+                   "temps": {n: tmp.name for n, (tmp, _) in self._staged.items()},
+                   "remove": sorted(set(previous) - set(self._staged))}
+        atomic_write_bytes(self.path / _JOURNAL, _json_bytes(journal))
+        _apply(self.path, journal)
+        self._release()
+
+    def abandon(self):
+        """Drop the staged files; the folder keeps its previous result."""
+        for tmp, _ in self._staged.values():
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        self._staged.clear()
+        self._release()
+
+    def _release(self):
+        if not self._closed:
+            self._closed = True
+            fcntl.flock(self._lock, fcntl.LOCK_UN)
+            os.close(self._lock)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if self._closed:
+            return False
+        if exc_type is None:
+            self.commit()
+        else:
+            self.abandon()
+        return False
+
+    @classmethod
+    @contextlib.contextmanager
+    def use(cls, out, expected_bytes=0):
+        """``out`` as a folder to stage into: a :class:`ResultFolder` given by the caller
+        (who commits it), or a path opened here and committed at the end of the block."""
+        if isinstance(out, cls):
+            yield out
+            return
+        with cls(out, expected_bytes) as folder:
+            yield folder
+
+
+def _manifest_files(path):
+    try:
+        data = json.loads((path / MANIFEST).read_text(encoding="utf-8"))
+        return dict(data.get("files", {}))
+    except (OSError, ValueError, AttributeError):
+        return {}
+
+
+def _apply(path, journal):
+    """Roll a journal forward: move the run's files into place, remove the old ones, manifest."""
+    for name, tmp in journal["temps"].items():
+        src = path / tmp
+        if src.exists():
+            os.replace(src, path / name)
+    for name in journal["remove"]:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path / name)
+    atomic_write_bytes(path / MANIFEST, _json_bytes({"run": journal["run"], "files": journal["files"]}))
+    os.unlink(path / _JOURNAL)
+    _fsync_dir(path)
+
+
+def _recover(path):
+    """Complete an interrupted commit and remove temporary files of dead runs (lock held)."""
+    journal_path = path / _JOURNAL
+    if journal_path.exists():
+        try:
+            journal = json.loads(journal_path.read_text(encoding="utf-8"))
+            _apply(path, journal)
+        except (ValueError, KeyError, TypeError):  # a journal torn before its own rename cannot exist
+            os.unlink(journal_path)
+    for stale in path.glob(".*.tmp"):
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(stale)
+
+
+def verify_result(path):
+    """Check a result folder against its manifest (completing an interrupted commit first).
+
+    Parameters
+    ----------
+    path : path-like
+
+    Returns
+    -------
+    dict
+        ``run`` (the run id), ``files`` (name -> SHA-256) of the complete run the folder holds.
+
+    Raises
+    ------
+    ValueError
+        When the folder holds no complete run: no manifest, or a file missing or not
+        matching its hash (the message names it).
+    """
+    folder = ResultFolder(path)  # takes the lock and rolls a journal forward
+    folder.abandon()
+    path = Path(path)
+    try:
+        data = json.loads((path / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        raise ValueError(f"{str(path)!r} holds no complete run (no readable {MANIFEST})") from None
+    for name, sha in data["files"].items():
+        if not (path / name).is_file() or _sha256(path / name) != sha:
+            raise ValueError(f"{str(path / name)!r} does not match the manifest of run {data['run']}")
+    return data
 
 
 def solution_record(solution):
@@ -90,6 +343,7 @@ def solution_record(solution):
     return {
         "problem": solution.problem,
         "status": solution.status,
+        "status_reason": solution.status_reason,
         "cost": solution.cost,
         "iterations": solution.iterations,
         "build_time_s": solution.build_time,
@@ -107,16 +361,17 @@ def solution_record(solution):
 
 
 def write_solution(solution, out_dir):
-    """Write ``solution.json`` and ``solution.npz`` into ``out_dir`` (created if needed).
+    """Write ``solution.json`` and ``solution.npz`` into ``out_dir`` (a path, created if needed
+    and committed here, or a :class:`ResultFolder` that the caller commits).
 
     Returns
     -------
     tuple of Path
         The JSON and NPZ paths.
     """
-    out = Path(out_dir)
-    json_path = atomic_write_json(out / SOLUTION_JSON, solution_record(solution))
-    npz_path = atomic_write_npz(out / SOLUTION_NPZ, t=solution.t, x=solution.x, u=solution.u,
-                                lam=solution.lam, mesh_points=solution.mesh_points,
-                                mesh_error=np.asarray(solution.mesh_error.get("intervals", np.zeros(0))))
+    with ResultFolder.use(out_dir) as folder:
+        json_path = folder.write_json(SOLUTION_JSON, solution_record(solution))
+        npz_path = folder.write_npz(SOLUTION_NPZ, t=solution.t, x=solution.x, u=solution.u,
+                                    lam=solution.lam, mesh_points=solution.mesh_points,
+                                    mesh_error=np.asarray(solution.mesh_error.get("intervals", np.zeros(0))))
     return json_path, npz_path

@@ -28,12 +28,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 from .ipopt_options import check_ipopt_options
-from .problem import SCHEMES
+from .problem import MAX_INTERVALS, SCHEMES
 from .resources import builtin_names, builtin_path
 
 __all__ = ["PresetError", "SolverSettings", "load_preset", "resolve_settings"]
@@ -51,6 +52,8 @@ class PresetError(ValueError):
 
 
 def _int(value, field, lo, hi=None):
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        value = int(value)  # numpy integers too
     if not isinstance(value, int) or isinstance(value, bool) or value < lo or (hi is not None and value > hi):
         span = f"from {lo} to {hi}" if hi is not None else f">= {lo}"
         raise PresetError(field, f"expected an integer {span}, got {value!r}")
@@ -58,6 +61,8 @@ def _int(value, field, lo, hi=None):
 
 
 def _positive(value, field):
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        value = float(value)  # numpy floats too
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
             or value <= 0:
         raise PresetError(field, f"expected a positive number, got {value!r}")
@@ -103,8 +108,7 @@ _FIELDS = {
     "linear_solver": ("ipopt", _linear_solver),
 }
 _OPTIONAL = {"tolerance": 1e-6, "refine": False, "max_rounds": 12, "max_intervals": 5000}
-MAX_INTERVALS = 100000
-"""Most mesh intervals of any solve (an NLP of that size needs a few GB with degree 3)."""
+
 
 
 @dataclass(frozen=True)

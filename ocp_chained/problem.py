@@ -22,7 +22,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import expressions, signals
+from . import expressions, signals, toml_writer
 from .ipopt_options import check_ipopt_options
 from .models import get_model, model_factory, model_kinds
 from .models.uncertain import validate_uncertainty
@@ -51,7 +51,8 @@ _SCHEMA = {
               "inputs": False, "dynamics": False, "outputs": False},
     "physical": {"kind": True, "params": False},
     "horizon": {"t0": False, "tf": True, "tf_bounds": False, "tf_guess": False},
-    "boundary": {"x0": False, "plant_x0": False, "xf": False, "terminal": False},
+    "boundary": {"x0": False, "model_x0": False, "plant_x0": False, "physical_x0": False, "xf": False,
+                 "terminal": False},
     "cost": {"Q": False, "R": True, "terminal": False, "time": False, "x_ref": False, "u_ref": False,
              "lagrange": False, "mayer": False},
     "constraints": {"path": False, "names": False},
@@ -67,6 +68,10 @@ _SCHEMA = {
 SIMULATION_DEFAULTS = {"integrator": "adaptive", "h": 1e-4, "open_loop_until": 0.0, "output_dt": 1e-3,
                        "divergence_limit": 1e6, "optimum_until": None}
 _CUSTOM_KEYS = ("states", "inputs", "dynamics", "outputs")
+# The initial state, one of: the problem's own state (the tracking error of a tracking
+# problem); the model's state before the error map (plant_x0 is its former name, still
+# read); the state of the [physical] plant, mapped through its transform and the error map.
+_INITIAL_KEYS = ("x0", "model_x0", "plant_x0", "physical_x0")
 SCHEMES = ("radau", "legendre")
 
 
@@ -94,25 +99,85 @@ def load_problem(name_or_path, overrides=None):
     ProblemError
         With a message that names the offending field.
     """
+    if overrides is not None and not isinstance(overrides, dict):
+        raise ProblemError("overrides", f"expected a dict of dotted key -> value, got {type(overrides).__name__}")
+    overrides = _plain(overrides or {})
     if isinstance(name_or_path, dict):
-        data, name, source = copy.deepcopy(name_or_path), name_or_path.get("name", "problem"), None
+        name_or_path = _plain(name_or_path)
+        _check_depth(name_or_path, "problem")
+        data, default, source = copy.deepcopy(name_or_path), "problem", None
     else:
         path = _resolve(name_or_path)
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ProblemError(str(path), f"the file has {size} bytes; a problem file may have at most {MAX_FILE_BYTES}")
         try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
+            text = path.read_text(encoding="utf-8")
+            if path.suffix == ".json":  # a resolved problem saved by `ocp-chained show`
+                data = json.loads(text)
+                if not isinstance(data, dict):
+                    raise ProblemError(str(path), "expected a JSON object (a problem)")
+            else:
+                data = tomllib.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ProblemError(str(path), f"not valid JSON: {exc}") from None
         except tomllib.TOMLDecodeError as exc:
             raise ProblemError(str(path), f"not valid TOML: {exc}") from None
         except UnicodeDecodeError:
             raise ProblemError(str(path), "not a UTF-8 text file") from None
-        name, source = data.get("name", path.stem), path
+        except RecursionError:
+            raise ProblemError(str(path), f"nested more than {MAX_DEPTH} levels deep") from None
+        _check_depth(data, str(path))
+        default, source = path.stem, path
     data = apply_overrides(data, overrides or {})
+    name = data.get("name", default)  # after the overrides: --set name=... counts
+    if not isinstance(name, str) or not name.strip() or len(name) > 200:
+        raise ProblemError("name", f"expected a non-empty string of at most 200 characters, got {name!r}")
     return Problem(data, name=name, source=source)
+
+
+def _plain(value):
+    """numpy scalars and arrays as Python numbers and lists (accepted wherever those are)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+MAX_INTERVALS = 100000
+"""Most mesh intervals of any solve (``mesh.N``, ``mesh.grid``, refinement)."""
+MAX_STEPS = 1e8
+"""Most steps of a fixed-step (sampled-data) simulation."""
+MAX_TRACKING_HORIZON = 1e5
+"""Longest horizon ``tf - t0`` of a tracking problem (its reference is integrated over it)."""
+MAX_FILE_BYTES = 1 << 20
+"""Largest problem file (1 MiB)."""
+MAX_DEPTH = 32
+"""Deepest nesting of tables and lists in a problem (and in a ``--set`` value)."""
+
+
+def _check_depth(value, field, depth=0):
+    """Reject data nested deeper than :data:`MAX_DEPTH` (iteratively: no recursion limit)."""
+    stack = [(value, 0)]
+    while stack:
+        node, level = stack.pop()
+        if level > MAX_DEPTH:
+            raise ProblemError(field, f"nested more than {MAX_DEPTH} levels deep")
+        if isinstance(node, dict):
+            stack.extend((v, level + 1) for v in node.values())
+        elif isinstance(node, (list, tuple)):
+            stack.extend((v, level + 1) for v in node)
 
 
 def _resolve(name_or_path):
     text = str(name_or_path)
     path = Path(text)
-    if path.suffix == ".toml" or path.parent != Path(".") or path.is_file():
+    if path.suffix in (".toml", ".json") or path.parent != Path(".") or path.is_file():
         if not path.is_file():
             raise ProblemError("PROBLEM", f"no such problem file {text!r}")
         return path
@@ -131,6 +196,9 @@ def apply_overrides(data, overrides):
     """
     data = copy.deepcopy(data)
     for key, value in overrides.items():
+        if not isinstance(key, str):
+            raise ProblemError(repr(key), "override keys must be dotted strings such as 'horizon.tf'")
+        _check_depth(value, key)
         parts = key.split(".")
         if not key or any(not p for p in parts):
             raise ProblemError(key, "expected a dotted key such as horizon.tf")
@@ -186,11 +254,11 @@ def _weight(value, n, field, definite):
                       for i, r in enumerate(value)])
     else:
         M = np.diag(_vector(value, n, field))
-    scale = max(1.0, np.abs(M).max())
-    if np.abs(M - M.T).max() > 1e-12 * scale:
+    scale = float(np.abs(M).max()) if M.size else 0.0
+    if np.abs(M - M.T).max(initial=0.0) > 1e-12 * scale:
         raise ProblemError(field, "must be symmetric")
     lam = np.linalg.eigvalsh(M).min() if n else 0.0
-    if definite and lam <= 1e-12 * scale:
+    if definite and (scale == 0.0 or lam <= 1e-12 * scale):
         raise ProblemError(field, f"must be positive definite (smallest eigenvalue {lam:.3g})")
     if not definite and lam < -1e-12 * scale:
         raise ProblemError(field, f"must be positive semidefinite (smallest eigenvalue {lam:.3g})")
@@ -236,10 +304,6 @@ def _path_names(value, n):
     return tuple(value)
 
 
-MAX_GRID = 100000
-"""Most mesh intervals a ``[mesh] grid`` may declare."""
-
-
 def _mesh_grid(grid, grid_file, source):
     """Normalised mesh breakpoints ``0 = s_0 < ... < s_N = 1`` from ``grid`` or ``grid_file``."""
     if grid is not None and grid_file is not None:
@@ -264,8 +328,8 @@ def _mesh_grid(grid, grid_file, source):
         return None
     if not isinstance(grid, (list, tuple)) or len(grid) < 2:
         raise ProblemError(field, "expected at least two normalised breakpoints from 0 to 1")
-    if len(grid) > MAX_GRID + 1:
-        raise ProblemError(field, f"at most {MAX_GRID} intervals, got {len(grid) - 1}")
+    if len(grid) > MAX_INTERVALS + 1:
+        raise ProblemError(field, f"at most {MAX_INTERVALS} intervals, got {len(grid) - 1}")
     s = np.array([_number(v, f"{field}[{i}]") for i, v in enumerate(grid)])
     if s[0] != 0.0 or s[-1] != 1.0 or np.any(np.diff(s) <= 0):
         raise ProblemError(field, "breakpoints must increase strictly from 0 to 1 (normalised time)")
@@ -314,6 +378,9 @@ def _build_model(table, field):
         field_, _, message = str(exc).partition(": ")
         if not field_.startswith(field):
             field_ = field + field_[len("model"):] if field_.startswith("model") else field
+        tail = field_[len(field) + 1:]
+        if tail in params:  # a parameter's own check: name it where the file has it
+            field_ = f"{field}.params.{tail}"
         raise ProblemError(field_, message) from None
 
 
@@ -399,6 +466,10 @@ class Problem:
 
     def _validate(self, data):
         _check_keys(data, "")
+        description = data.get("description", "")
+        if not isinstance(description, str) or len(description) > 10000:
+            raise ProblemError("description", f"expected a string of at most 10000 characters, got {description!r:.60}")
+        self.description = description
         for table in ("model", "horizon", "boundary", "cost", "reference", "physical", "bounds", "mesh",
                       "constraints", "guess"):
             if table in data:
@@ -438,16 +509,31 @@ class Problem:
             raise ProblemError("model.error", "only a tracking problem (with a [reference] table) takes this key")
 
         b = data["boundary"]
-        if ("x0" in b) == ("plant_x0" in b):
-            raise ProblemError("boundary.x0", "give exactly one of boundary.x0 and boundary.plant_x0")
-        if "plant_x0" in b:
-            if self.reference is None:
-                raise ProblemError("boundary.plant_x0", "only a tracking problem takes this key")
-            xp0 = _vector(b["plant_x0"], nx, "boundary.plant_x0")
-            emap = self.model.error_map(self.error)
-            self.x0 = np.array(emap(xp0, self.reference.x0)).ravel()
+        given = [k for k in _INITIAL_KEYS if b.get(k) is not None]  # null: "not given" (--set K=null)
+        if len(given) != 1:
+            raise ProblemError(f"boundary.{given[0] if given else 'x0'}",
+                               f"give exactly one of {', '.join('boundary.' + k for k in _INITIAL_KEYS)}")
+        key = given[0]
+        field = f"boundary.{key}"
+        if key == "x0":
+            self.x0 = _vector(b["x0"], nx, field)
         else:
-            self.x0 = _vector(b["x0"], nx, "boundary.x0")
+            if key == "physical_x0":  # the physical plant's state, through its transform
+                if self.physical is None:
+                    raise ProblemError(field, "needs a [physical] plant (its transform maps the state)")
+                xp0 = _vector(b[key], self.physical.nx, field)
+                off = self.physical.transform.off_chart(xp0)
+                if off is not None:
+                    raise ProblemError(field, off)
+                xm0 = np.array(self.physical.transform.state(xp0)).ravel()
+            else:  # model_x0 (plant_x0: its former name): the model state before the error map
+                xm0 = _vector(b[key], nx, field)
+            if self.reference is None:
+                if key != "physical_x0":
+                    raise ProblemError(field, "only a tracking problem takes this key (use boundary.x0)")
+                self.x0 = xm0
+            else:
+                self.x0 = np.array(self.model.error_map(self.error)(xm0, self.reference.x0)).ravel()
         self.xf = _final_state(b["xf"], nx) if "xf" in b else None
         self._terminal_texts = _expression_list(b.get("terminal", []), "boundary.terminal")
 
@@ -500,15 +586,15 @@ class Problem:
         for vec, key in ((self.x0, "x0"), (self.xf, "xf")):
             if vec is not None and (np.any(vec < self.x_min) or np.any(vec > self.x_max)):
                 raise ProblemError(f"boundary.{key}", "lies outside bounds.x_min/x_max")
-        if np.linalg.eigvalsh(self.R).min() <= 1e-12 * max(1.0, np.abs(self.R).max()) and \
+        if np.linalg.eigvalsh(self.R).min() <= 1e-12 * np.abs(self.R).max() and \
                 not (np.all(np.isfinite(self.u_min)) and np.all(np.isfinite(self.u_max))):
             raise ProblemError("cost.R", "must be positive definite unless every input is bounded "
                                "(finite bounds.u_min and bounds.u_max)")
 
         self.mesh = dict(data.get("mesh", {}))
         if "N" in self.mesh and (not isinstance(self.mesh["N"], int) or isinstance(self.mesh["N"], bool)
-                                 or self.mesh["N"] < 1):
-            raise ProblemError("mesh.N", f"expected a positive integer, got {self.mesh['N']!r}")
+                                 or not 1 <= self.mesh["N"] <= MAX_INTERVALS):
+            raise ProblemError("mesh.N", f"expected an integer from 1 to {MAX_INTERVALS}, got {self.mesh['N']!r}")
         if "degree" in self.mesh and (not isinstance(self.mesh["degree"], int)
                                       or isinstance(self.mesh["degree"], bool)
                                       or not 1 <= self.mesh["degree"] <= 9):
@@ -538,6 +624,7 @@ class Problem:
 
         self.dynamics = self._build_dynamics()
         self._build_cost()
+        self._check_finite()
         self.data = self._resolved(data)
 
     # -- symbolic pieces -------------------------------------------------------------------
@@ -601,6 +688,9 @@ class Problem:
             self.tf = _number(h["tf"], "horizon.tf")
             if not self.tf > self.t0:
                 raise ProblemError("horizon.tf", f"must be greater than horizon.t0 = {self.t0:g}, got {self.tf:g}")
+            if tracking and self.tf - self.t0 > MAX_TRACKING_HORIZON:  # the reference is integrated over it
+                raise ProblemError("horizon.tf", f"a tracking horizon may span at most {MAX_TRACKING_HORIZON:g} "
+                                   f"time units (the reference is integrated over it), got {self.tf - self.t0:g}")
             return
         if tracking:
             raise ProblemError("horizon.tf", "a free final time needs a problem without [reference] "
@@ -632,6 +722,8 @@ class Problem:
         refs = {key: expressions.compile_expressions(texts, {"t": t, **consts}, f"cost.{key}")
                 for key, texts in self._ref_texts.items()}
         ex = x - refs["x_ref"] if "x_ref" in refs else x
+        self._x_ref = ca.Function("x_ref", [t], [refs.get("x_ref", ca.SX.zeros(nx))], ["t"], ["x_ref"])
+        self._u_ref = ca.Function("u_ref", [t], [refs.get("u_ref", ca.SX.zeros(nu))], ["t"], ["u_ref"])
         eu = u - refs["u_ref"] if "u_ref" in refs else u
         L = 0.5 * (ca.bilin(ca.DM(self.Q), ex, ex) + ca.bilin(ca.DM(self.R), eu, eu))
         self.general_lagrange = self._lagrange_text is not None
@@ -659,6 +751,38 @@ class Problem:
             g = expressions.compile_expressions(self._path_texts, symbols, "constraints.path")
             self.path = ca.Function("path", [t, x, u], [g], ["t", "x", "u"], ["g"])
 
+    def _check_finite(self):
+        """Evaluate the compiled expressions at x0, u = 0 and five times of the horizon: a
+        non-finite value (``a/0``, ``log(-1)``) is bad input naming the expression."""
+        times = self.t0 + (self.tf - self.t0) * np.linspace(0.0, 1.0, 5)
+        u0 = np.zeros(self.nu)
+        xd = self.reference_state(times) if self.uses_reference_state else np.zeros((times.size, 0))
+        custom = self.model.kind == "custom"
+        if self.reference is not None:
+            ts = ca.SX.sym("t")
+            ud = np.array(ca.Function("ud", [ts], [self.reference.ud_sx(ts)]).map(times.size)(times.reshape(1, -1)))
+            bad = np.argwhere(~np.isfinite(ud))
+            if bad.size:
+                raise ProblemError(f"reference.u[{bad[0][0]}]", f"is not finite at t = {times[bad[0][1]]:g}")
+        for k, t in enumerate(times):
+            f = np.array(self.dynamics(t, self.x0, u0, xd[k])).ravel()
+            bad = np.flatnonzero(~np.isfinite(f))
+            if bad.size:
+                field = f"model.dynamics[{bad[0]}]" if custom else "boundary.x0"
+                raise ProblemError(field, f"the dynamics are not finite at t = {t:g}, x = x0, u = 0")
+            checks = [("cost.lagrange" if self.general_lagrange else "cost", self.lagrange(t, self.x0, u0))]
+            if self.path is not None:
+                checks.append(("constraints.path", self.path(t, self.x0, u0)))
+            for field, value in checks:
+                value = np.array(value).ravel()
+                if not np.all(np.isfinite(value)):
+                    bad = np.flatnonzero(~np.isfinite(value))[0]
+                    where = f"{field}[{bad}]" if field == "constraints.path" else field
+                    raise ProblemError(where, f"is not finite at t = {t:g}, x = x0, u = 0")
+        for field, fn in (("cost.mayer", self.mayer), ("boundary.terminal", self.terminal_constraints)):
+            if fn is not None and not np.all(np.isfinite(np.array(fn(self.tf, self.x0)))):
+                raise ProblemError(field, f"is not finite at t = {self.tf:g}, x = x0")
+
     @property
     def is_classic(self):
         """Whether the problem is the quadratic-cost, fixed-horizon form of the papers' eq. 4
@@ -684,6 +808,9 @@ class Problem:
             sim[key] = _number(sim[key], f"simulation.{key}")
         if not sim["h"] > 0:
             raise ProblemError("simulation.h", f"must be > 0, got {sim['h']:g}")
+        if span / sim["h"] > MAX_STEPS:
+            raise ProblemError("simulation.h", f"the horizon {span:g} would take more than {MAX_STEPS:.0e} steps "
+                               f"of h = {sim['h']:g}")
         if sim["h"] > span / 10:
             raise ProblemError("simulation.h", f"must be at most a tenth of the horizon ({span / 10:g}), got {sim['h']:g}")
         if not 0 <= sim["open_loop_until"] - self.t0 < span:
@@ -700,6 +827,16 @@ class Problem:
         if abs(round(span / sim["h"]) * sim["h"] - span) > 1e-9 * span:
             raise ProblemError("simulation.h", f"must divide the horizon {span:g} into whole steps, got {sim['h']:g}")
         return sim
+
+    def state_target(self, t):
+        """The state target ``cost.x_ref`` on the times ``t``: array ``(K, nx)`` (0 without one)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return np.array(self._x_ref.map(t.size)(t.reshape(1, -1))).T
+
+    def input_target(self, t):
+        """The input target ``cost.u_ref`` on the times ``t``: array ``(K, nu)`` (0 without one)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return np.array(self._u_ref.map(t.size)(t.reshape(1, -1))).T
 
     def running_cost(self, x, u, t=0.0):
         """The running cost ``L(t, x, u)``: ``1/2 (x - x_ref)'Q(x - x_ref) + 1/2 (u - u_ref)'R(u - u_ref)``
@@ -727,14 +864,15 @@ class Problem:
 
     # -- presentation ----------------------------------------------------------------------
     def _resolved(self, data):
-        out = copy.deepcopy(data)
-        out["name"] = self.name
+        out = {"name": self.name, **{k: v for k, v in copy.deepcopy(data).items() if k != "name"}}
         m = out["model"]
-        m["params"] = {k: v for k, v in self.model.params.items()}
+        accepted = None if self.model.kind == "custom" else set(inspect.signature(model_factory(self.model.kind)).parameters)
+        m["params"] = {k: v for k, v in self.model.params.items() if accepted is None or k in accepted}
         if self.error is not None:
             m["error"] = self.error
-        m["states"] = list(self.model.states)
-        m["inputs"] = list(self.model.inputs)
+        if self.model.kind == "custom":  # the other kinds name their own (and take no such key)
+            m["states"] = list(self.model.states)
+            m["inputs"] = list(self.model.inputs)
         out["horizon"] = {"t0": self.t0, "tf": self.tf} if not self.free_time else \
             {"t0": self.t0, "tf": "free", "tf_bounds": list(self.tf_bounds), "tf_guess": self.tf}
         out["boundary"] = {"x0": self.x0.tolist()} | (
@@ -770,6 +908,10 @@ class Problem:
     def to_json(self):
         """The resolved problem as indented JSON text (lists of scalars on one line)."""
         return _dumps(self.data, 0)
+
+    def to_toml(self):
+        """The resolved problem as TOML text: a problem file that loads back to the same problem."""
+        return toml_writer.dumps(self.data)
 
     def __repr__(self):
         kind = "tracking" if self.is_tracking else "regulation"

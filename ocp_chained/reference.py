@@ -7,6 +7,8 @@ length (the horizon), so a value never depends on which times were asked for bef
 """
 from __future__ import annotations
 
+import warnings
+
 import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -68,10 +70,13 @@ class Reference:
             k = len(self._chunks)
             a, b = self.t0 + k * self.chunk, self.t0 + (k + 1) * self.chunk
             xa = self.x0 if k == 0 else self._chunks[-1](b - self.chunk)
-            sol = solve_ivp(lambda t, x: np.asarray(rhs(t, x)).ravel(), (a, b), xa,
-                            method="DOP853", rtol=RTOL, atol=ATOL, dense_output=True)
-            if not sol.success:
-                raise RuntimeError(f"reference integration failed on [{a:g}, {b:g}]: {sol.message}")
+            with warnings.catch_warnings(), np.errstate(all="ignore"):
+                warnings.simplefilter("ignore")  # a failure is reported below, not as warnings
+                sol = solve_ivp(lambda t, x: np.asarray(rhs(t, x)).ravel(), (a, b), xa,
+                                method="DOP853", rtol=RTOL, atol=ATOL, dense_output=True)
+            if not sol.success or not np.all(np.isfinite(sol.y)):
+                raise ValueError(f"reference.u: the reference state cannot be integrated on [{a:g}, {b:g}] "
+                                 f"(it blows up: {sol.message})")
             self._chunks.append(sol.sol)
 
     def xd(self, t):

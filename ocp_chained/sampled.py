@@ -129,7 +129,7 @@ class SampledSimulator:
 
         def rhs(tt, z):                                                   # 4. plant + cost (RK4, ZOH)
             qq = z[:nx]
-            return ca.vertcat(p.model.f(tt, qq, u), p.running_cost(qq - offset(tt), u))
+            return ca.vertcat(p.model.f(tt, qq, u), p.running_cost(qq - offset(tt), u, tt))
 
         z = ca.vertcat(q, acc[0])
         k1 = rhs(t, z)

@@ -1,4 +1,4 @@
-"""``ocp-chained solve``: result files (ARCHITECTURE.md contract), exit codes, progress output."""
+"""``ocp-chained solve``: result files (the contract of docs/design.md), exit codes, progress output."""
 import json
 import math
 import os
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from ocp_chained import cli
-from ocp_chained.io import atomic_write_json, atomic_write_npz
+from ocp_chained.io import atomic_write_json, atomic_write_npz, verify_result
 
 STEER = ["chained_steering", "--set", "boundary.xf=[0,1,0]", "--set", "mesh.N=50"]
 
@@ -38,7 +38,9 @@ def test_solve_writes_the_contract_files(tmp_path, capsys):
     np.testing.assert_allclose(arrays["x"][-1], [0, 1, 0], atol=1e-9)
     assert "inf_pr" not in out and "EXIT:" not in out  # --quiet: no iteration lines
     assert "optimal" in out and "solution.json" in out
-    assert sorted(os.listdir(tmp_path)) == ["solution.json", "solution.npz"]  # no temp files left
+    # the run's files, its manifest and the folder's lock; no temporary files left
+    assert sorted(os.listdir(tmp_path)) == [".ocp-chained.lock", "manifest.json", "solution.json", "solution.npz"]
+    assert set(verify_result(tmp_path)["files"]) == {"solution.json", "solution.npz"}
 
 
 def test_progress_lines_unless_quiet(tmp_path, capsys):

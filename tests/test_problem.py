@@ -98,7 +98,7 @@ def _load(overrides, name="chained_steering"):
     ({"horizon.tf": "1/0"}, "horizon.tf"),
     ({"model.kind": "bicycle"}, "model.kind"),                # unknown model kind
     ({"model.params": {"m": 3}}, "model.params.m"),
-    ({"model.params": {"n": 2}}, "model.n"),
+    ({"model.params": {"n": 2}}, "model.params.n"),
     ({"cost.terminal": "final"}, "cost.terminal"),
     ({"horizon.tf": True}, "horizon.tf"),
     ({"mesh.N": 0}, "mesh.N"),

@@ -52,7 +52,7 @@ def test_open_loop_phase_and_output_grid_invariance():
     law = _observer_law(p)
     tr = simulate_sampled(p, law, jit=False)
     assert np.all(tr.u[tr.t < 0.25 - 1e-12] == 0.0) and np.any(tr.u[tr.t > 0.26] != 0.0)
-    coarse = simulate_sampled(p, law, output_dt=0.1, jit=True)     # same steps, fewer samples, compiled
+    coarse = simulate_sampled(p, law, output_dt=0.1)     # same steps, fewer samples (JIT when a compiler is found)
     idx = [int(round(t / 0.01)) for t in coarse.t]
     np.testing.assert_allclose(coarse.x, tr.x[idx], rtol=1e-13, atol=1e-15)
     assert coarse.total_variation == pytest.approx(tr.total_variation, rel=1e-12)
@@ -134,11 +134,11 @@ def test_segment_optimum_and_law_costs(name):
     assert abs(conv["cost"][1] - conv["cost"][0]) <= 1e-6 * abs(conv["cost"][0])   # two meshes agree
     for res in comp.laws.values():
         m = res.metrics
-        assert m["segment_cost"] >= opt.cost
         if m["status"] == "ok" or m["diverged_at"] > comp.segment.tf:
+            assert m["segment_cost"] >= opt.cost
             assert m["gap"] == pytest.approx(m["segment_cost"] / opt.cost - 1)
         else:
-            assert m["gap"] is None and m["segment_cost"] == float("inf")
+            assert m["gap"] is None and m["segment_cost"] is None
     assert set(comp.laws) >= {"st_observer", "st_state_feedback", "st_observer_no_z2"}
     # the segment problem is the same problem on [0, 10]
     seg = segment_problem(p)

@@ -211,8 +211,9 @@ def test_check4_lemma3(xn):
     ph1 = (tr.t > 0) & (tr.t < ts)
     x0 = tr.x[ph1, 0]
     assert np.all(x0 > 0) and np.all(x0 <= 1.5 * 1.0 * tr.t[ph1])
+    assert (x0 / (1.5 * tr.t[ph1])).max() == pytest.approx(0.7, abs=0.04)   # the reconstruction: ~0.7
     u0 = 1.0 - (0.3 + 0.5 * x0 ** 2) * x0 / 0.5
-    assert u0.min() >= 0.5
+    assert u0.min() >= 0.5 and u0.min() > 0.915                          # ... and >= 0.92
 
 
 # ---------------------------------------------------------------- the unicycle controller
@@ -293,6 +294,12 @@ def test_printed_switching_time():
 
 
 def test_check6_convergence_random_plants():
+    """|X(20)| < 1e-4 and log-slope -p2* lambda0 on 8-16 s (the reconstruction's examples
+    (0.63, 0.86) -> -0.855 and (1.09, 1.28) -> -1.275, then random plants of the box)."""
+    for pstar, slope in (((0.63, 0.86), -0.855), ((1.09, 1.28), -1.275)):
+        p = unicycle("unicycle_direct", *pstar)
+        tr = Simulator(p, make_law("scaling_unicycle", p)).run()
+        assert -convergence_rate(tr.t, tr.x, window=(0.4, 0.8)) == pytest.approx(slope, abs=0.01)
     for _ in range(4):
         pstar = tuple(RNG.uniform(0.5, 2.0, 2))
         for name in ("unicycle_direct", "unicycle_switching"):
@@ -491,3 +498,20 @@ def test_divergence_is_reported_with_its_time():
                          "cost": {"Q": [1.0] * 3, "R": [1.0, 1.0]}})
     tr = Simulator(p, make_law("scaling_ideal", p)).run(n_points=501)
     assert tr.status.startswith("integration failed: in mode phase2 between t = 0.25 and t = 0.26")
+
+
+def test_residue_of_a_hybrid_law_uses_the_active_mode():
+    from dataclasses import replace
+
+    from ocp_chained.analysis import residue
+    p = unicycle("unicycle_switching")
+    law = make_law("scaling_unicycle", p)
+    tr = Simulator(p, law).run(n_points=401)
+    ric = oc.solve_riccati(p)
+    E = residue(p, law, tr, ric)
+    assert np.all(np.isfinite(E))
+    k = int(np.flatnonzero(tr.t == tr.switch_times[0])[0])
+    E1 = residue(p, replace(law, fn=law.modes["phase1"], modes={}), tr, ric)
+    E2 = residue(p, replace(law, fn=law.modes["phase2"], modes={}), tr, ric)
+    np.testing.assert_array_equal(E[:k], E1[:k])
+    np.testing.assert_array_equal(E[k:], E2[k:])

@@ -189,8 +189,9 @@ def test_documented_divergences_are_reported_with_their_time(overrides, gains, t
     p, tr, m = _run("ballbeam_regulation", overrides=overrides, gains=gains)
     assert m["status"] == "diverged" and 1.0 < m["diverged_at"] < t_max
     assert np.all(np.isfinite(tr.x)) and np.all(np.isfinite(tr.u)) and tr.t[-1] <= m["diverged_at"]
+    assert m["cost"] is None   # no cost over the horizon, never inf or NaN in the results
     if m["diverged_at"] < p.simulation["optimum_until"]:
-        assert m["segment_cost"] == float("inf") and m["gap"] is None
+        assert m["segment_cost"] is None and m["gap"] is None
     else:  # diverged after the optimum's segment: its cost there is still defined
         assert np.isfinite(m["segment_cost"]) and m["gap"] is None
 

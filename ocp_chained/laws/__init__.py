@@ -6,6 +6,7 @@ from . import near_optimal  # noqa: E402,F401
 from . import backstepping  # noqa: E402,F401
 from . import scaling_switching  # noqa: E402,F401  ([Xi 2003])
 from . import sliding  # noqa: E402,F401  ([MPE 2014])
+from . import x4  # noqa: E402,F401  ([Watanabe 2009])
 from .hybrid import HybridLaw  # noqa: E402
 
 __all__ = ["FeedbackLaw", "HybridLaw", "Observer", "applicable_laws", "law_factory", "law_names",

@@ -55,6 +55,10 @@ class FeedbackLaw:
         The law's own parameters (gains, windows), as used.
     observer : Observer or None
         Present for output feedback.
+    singular : casadi.Function or None
+        ``(t, x) -> g`` (scalar) for a law with a singular surface ``g = 0`` (a division by
+        it): the law is defined on the side of ``g(t0, x0)``, and the simulator stops where
+        ``g`` reaches 0 with status ``"singular"`` and the time.
     """
 
     name: str
@@ -62,6 +66,7 @@ class FeedbackLaw:
     fn: ca.Function
     params: dict = field(default_factory=dict)
     observer: Observer | None = None
+    singular: ca.Function | None = None
 
     @property
     def nxhat(self) -> int:

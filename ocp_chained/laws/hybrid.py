@@ -34,20 +34,29 @@ class HybridLaw(FeedbackLaw):
     lyapunov : dict
         Mode name -> casadi.Function ``(t, x) -> V``: the mode's Lyapunov function, where the
         law has one (for the report's ``V(t)`` figure).
+    guards : dict
+        Mode name -> casadi.Function ``(t, x) -> g`` (scalar): the mode ends at the first
+        time ``g <= 0``, located by the simulator as an event of the integration; the
+        schedule then gives the next mode the start time ``None`` (not known in advance).
     """
 
     modes: dict = field(default_factory=dict)
     schedule: object = None
     lyapunov: dict = field(default_factory=dict)
+    guards: dict = field(default_factory=dict)
 
     def segments(self, t0, x0):
         """The schedule from ``(t0, x0)``, checked: ``[(mode, t_start), ...]``."""
         plan = list(self.schedule(float(t0), x0))
         if not plan or plan[0][1] != t0:
             raise ValueError(f"law {self.name}: the schedule must start at t0 = {t0:g}, got {plan!r}")
-        for (m, a), (_, b) in zip(plan, plan[1:]):
+        known = [(m, a) for m, a in plan if a is not None]  # None: located (a guard of the mode before)
+        for (m, a), (_, b) in zip(known, known[1:]):
             if not b > a:
                 raise ValueError(f"law {self.name}: switching times must increase, got {plan!r}")
+        for (m, a), (_, b) in zip(plan, plan[1:]):
+            if b is None and m not in self.guards:
+                raise ValueError(f"law {self.name}: mode {m!r} has no guard to end it, got {plan!r}")
         for m, _ in plan:
             if m not in self.modes:
                 raise ValueError(f"law {self.name}: unknown mode {m!r} in the schedule")

@@ -42,6 +42,7 @@ def get_model(kind, **params) -> Model:
 
 # Importing the families fills the registry.
 from . import chained, custom, mechanical, second_order, vehicles  # noqa: E402,F401
+from . import aerial  # noqa: E402,F401  ([Watanabe 2009])
 from . import uncertain  # noqa: E402,F401  (after vehicles: the unicycle is an instance)
 
 __all__ = ["Model", "Transform", "build_model", "conventional_error_system", "get_model",

@@ -28,6 +28,11 @@ class Transform:
         ``(xp, w) -> u``: physical input to chained input at the physical state ``xp``.
     input_inv : casadi.Function
         ``(xp, u) -> w``: chained input to the physical input (the feedback map).
+    chart : casadi.Function or None
+        ``(xp) -> margin``: positive on the chart where the transform is valid, zero or
+        negative on or beyond its singular set (``None``: valid everywhere).
+    chart_text : str
+        The chart in words, e.g. ``"theta_c, phi_c in (-pi/2, pi/2)"``.
     """
 
     target: str
@@ -35,6 +40,17 @@ class Transform:
     state_inv: ca.Function
     input: ca.Function
     input_inv: ca.Function
+    chart: ca.Function | None = None
+    chart_text: str = ""
+
+    def off_chart(self, xp):
+        """``None`` if the physical state ``xp`` lies on the chart, else a message naming it."""
+        if self.chart is None:
+            return None
+        margin = float(self.chart(xp))
+        if margin > 1e-9:
+            return None
+        return f"lies on or beyond the singular set of the chained-form chart {self.chart_text}"
 
 
 @dataclass(frozen=True)

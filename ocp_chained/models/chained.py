@@ -42,14 +42,25 @@ def _chain_slices(chains):
     return out
 
 
+MAX_STATES = 100
+"""Most states of a chained model (the symbolic error system grows as n^2)."""
+
+
 def _normalise_chains(n, chains):
     if chains is None:
-        if not isinstance(n, int) or isinstance(n, bool) or n < 3:
-            raise ValueError(f"model.n: expected an integer >= 3, got {n!r}")
+        if not isinstance(n, int) or isinstance(n, bool) or not 3 <= n <= MAX_STATES:
+            raise ValueError(f"model.n: expected an integer from 3 to {MAX_STATES}, got {n!r}")
         return (n - 1,)
+    if len(chains) > MAX_STATES:
+        raise ValueError(f"model.chains: at most {MAX_STATES} chains, got {len(chains)}")
     chains = tuple(chains)
-    if not chains or any(not isinstance(L, int) or isinstance(L, bool) or L < 2 for L in chains):
-        raise ValueError(f"model.chains: expected a list of integers >= 2, got {list(chains)!r}")
+    # a chain of length 1 is an input-driven state (z6' = v4 of [Watanabe 2009] eq. 26); at least
+    # one chain must have length >= 2 (a chained form)
+    if not chains or any(not isinstance(L, int) or isinstance(L, bool) or L < 1 for L in chains) \
+            or max(chains) < 2:
+        raise ValueError(f"model.chains: expected a list of integers >= 1, at least one >= 2, got {list(chains)!r}")
+    if 1 + sum(chains) > MAX_STATES:
+        raise ValueError(f"model.chains: at most {MAX_STATES} states in all, got {1 + sum(chains)}")
     return chains
 
 

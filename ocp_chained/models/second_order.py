@@ -208,6 +208,8 @@ def ppr(m1=1.0, m2=1.0, m3=1.0, I3=1.0 / 12.0, l=0.5):  # noqa: E741
         state_inv=ca.Function("state_inv", [z], [xp_of_xc], ["xc"], ["xp"]),
         input=ca.Function("input", [xp, tau], [u_of_tau], ["xp", "w"], ["u"]),
         input_inv=ca.Function("input_inv", [xp, u], [tau_of_u], ["xp", "u"], ["w"]),
+        chart=ca.Function("chart", [xp], [math.pi / 2 - ca.fabs(xp[2])], ["xp"], ["margin"]),
+        chart_text="theta in (-pi/2, pi/2) (configuration space (31))",
     )
     return build_model("ppr", ("r_x", "r_y", "theta", "r_x_dot", "r_y_dot", "theta_dot"),
                        ("tau_x", "tau_y"), {"m1": m1, "m2": m2, "m3": m3, "I3": I3, "l": l},

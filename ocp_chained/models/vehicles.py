@@ -48,14 +48,16 @@ def _positive(name, value):
     return float(value)
 
 
-def _transform(target, xp, xc, xc_sym, xp_of_xc, w, u_of_w, u, w_of_u):
-    """Pack the four maps of a :class:`Transform` as named casadi Functions."""
+def _transform(target, xp, xc, xc_sym, xp_of_xc, w, u_of_w, u, w_of_u, margin=None, chart_text=""):
+    """Pack the four maps of a :class:`Transform` (and its chart) as named casadi Functions."""
     return Transform(
         target=target,
         state=ca.Function("state", [xp], [xc], ["xp"], ["xc"]),
         state_inv=ca.Function("state_inv", [xc_sym], [xp_of_xc], ["xc"], ["xp"]),
         input=ca.Function("input", [xp, w], [u_of_w], ["xp", "w"], ["u"]),
         input_inv=ca.Function("input_inv", [xp, u], [w_of_u], ["xp", "u"], ["w"]),
+        chart=None if margin is None else ca.Function("chart", [xp], [margin], ["xp"], ["margin"]),
+        chart_text=chart_text,
     )
 
 
@@ -124,7 +126,9 @@ def car_like(rho_c=1.0, l_c=1.0):
     th_z = ca.atan(z[2])
     xp_of_xc = ca.vertcat(z[0], z[1], th_z, ca.atan(lc * z[3] * (1 + z[2]**2) ** (-1.5)))
 
-    tr = _transform("chained", xp, xc, z, xp_of_xc, w, u_of_w, u, w_of_u)
+    tr = _transform("chained", xp, xc, z, xp_of_xc, w, u_of_w, u, w_of_u,
+                    margin=ca.fmin(math.pi / 2 - ca.fabs(th), math.pi / 2 - ca.fabs(ph)),
+                    chart_text="theta_c, phi_c in (-pi/2, pi/2)")
     return build_model("car_like", ("x_c", "y_c", "theta_c", "phi_c"), ("w_c1", "w_c2"),
                        {"rho_c": rho, "l_c": lc}, t, xp, w, xdot,
                        y=ca.vertcat(xc_, yc_), transform=tr)

@@ -5,8 +5,13 @@ repeated solves (other initial states, warm starts).
 """
 from __future__ import annotations
 
+import os
+
+import numpy as np
+
 from ..presets import resolve_settings
-from .collocation import Collocation, CollocationScheme, mesh_convergence
+from ..problem import MAX_INTERVALS, Problem, load_problem
+from .collocation import Collocation, CollocationScheme, check_memory, mesh_convergence
 from .mesh import refine_mesh
 from .indirect import indirect_check
 from .solution import OptimalSolution
@@ -23,7 +28,8 @@ def solve_optimal(problem, *, solver="default", N=None, degree=None, scheme=None
 
     Parameters
     ----------
-    problem : Problem
+    problem : Problem, str or path-like
+        The problem, or a built-in name / TOML file given to :func:`~ocp_chained.load_problem`.
     solver : str, path-like or SolverSettings, default "default"
         Solver preset (``ocp-chained list`` shows the built-in ones).
     N, degree, scheme, tol, max_iter : optional
@@ -59,9 +65,12 @@ def solve_optimal(problem, *, solver="default", N=None, degree=None, scheme=None
     Returns
     -------
     OptimalSolution
-        ``status`` is ``"optimal"`` (Ipopt converged and the mesh error estimate meets the
-        tolerance), ``"mesh_unresolved"`` (converged, estimate above the tolerance) or
-        Ipopt's return status; the checks run only for a converged solution.
+        ``status`` is ``"optimal"`` (Ipopt converged, the mesh error estimate meets the
+        tolerance and every check that was asked for holds), ``"mesh_unresolved"``
+        (converged, but the estimate, or the mesh-convergence check's relative cost
+        difference, is above the tolerance), ``"check_failed"`` (the indirect check
+        failed) or Ipopt's return status; ``status_reason`` says why. The checks run only
+        for a converged solution.
 
     Raises
     ------
@@ -70,17 +79,40 @@ def solve_optimal(problem, *, solver="default", N=None, degree=None, scheme=None
     ValueError
         For invalid settings, mesh, guess or initial state (the message names the field).
     """
+    if isinstance(problem, (str, os.PathLike)):  # a built-in name or a problem file
+        problem = load_problem(problem)
+    elif not isinstance(problem, Problem):
+        raise ValueError(f"problem: expected a Problem, a built-in name or a path, got {type(problem).__name__}")
     settings = resolve_settings(problem, solver, N=N, degree=degree, scheme=scheme, tol=tol,
                                 max_iter=max_iter, refine=refine, tolerance=tolerance, ipopt=ipopt)
+    N0 = (np.asarray(mesh).size - 1 if mesh is not None else
+          problem.grid.size - 1 if problem.grid is not None else settings.N)
+    check_memory(problem, settings.degree, N0)
     coll = Collocation(problem, settings, mesh=mesh, verbose=verbose, expand=expand)
     solution = coll.solve(x0=x0, guess=guess, warm_start=warm_start)
     if settings.refine:
         coll, solution = _refine(coll, solution, settings, x0, verbose, expand, progress)
     if solution.converged and convergence:
         refinements = 2 if convergence is True else convergence
-        solution.convergence = mesh_convergence(coll, solution, refinements, x0=x0, expand=expand)
+        finest = coll.N * 2 ** refinements
+        try:
+            if finest > MAX_INTERVALS:
+                raise ValueError(f"its finest mesh would have {finest} intervals, more than {MAX_INTERVALS}")
+            check_memory(problem, settings.degree, finest)
+        except ValueError as exc:
+            solution.convergence = {"status": "skipped", "reason": str(exc).replace("mesh.N: ", "")}
+        else:
+            solution.convergence = mesh_convergence(coll, solution, refinements, x0=x0, expand=expand)
+        rel = solution.convergence.get("relative_error_estimate")
+        if solution.status == "optimal" and rel is not None and rel > settings.tolerance:
+            solution.status = "mesh_unresolved"
+            solution.status_reason = (f"the mesh-convergence check: |J_N - J_2N| / |J_N| = {rel:.2e} exceeds "
+                                      f"the tolerance {settings.tolerance:.1e}")
     if solution.converged and indirect:
         solution.indirect = indirect_check(problem, solution)
+        if solution.status == "optimal" and solution.indirect["status"] == "failed":
+            solution.status = "check_failed"
+            solution.status_reason = f"the indirect (TPBVP) check failed: {solution.indirect['reason']}"
     return solution
 
 
@@ -105,6 +137,11 @@ def _refine(coll, solution, settings, x0, verbose, expand, progress):
                           settings.degree, settings.max_intervals)
         if new is None:
             history[-1]["note"] = f"stopped: the next mesh would exceed mesh.max_intervals = {settings.max_intervals}"
+            break
+        try:
+            check_memory(coll.problem, settings.degree, new.size - 1, "mesh.max_intervals")
+        except ValueError as exc:
+            history[-1]["note"] = f"stopped: {exc}"
             break
         p = coll.problem  # the mesh in the problem's nominal time (tf: its guess when free)
         coll = Collocation(p, settings, mesh=p.t0 + (p.tf - p.t0) * new, verbose=verbose, expand=expand)

@@ -77,6 +77,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import time
 from dataclasses import dataclass
 
@@ -88,7 +89,8 @@ from .mesh import MeshErrorEstimator, lagrange_basis
 from .pmp import PMPCheck, costates_from_multipliers
 from .solution import OptimalSolution
 
-__all__ = ["CollocationScheme", "Collocation", "mesh_convergence", "GUESS_AMPLITUDE"]
+__all__ = ["CollocationScheme", "Collocation", "mesh_convergence", "estimated_memory", "check_memory",
+           "GUESS_AMPLITUDE"]
 
 GUESS_AMPLITUDE = 0.1
 """Amplitude of the default control guess (see the module docstring)."""
@@ -241,6 +243,7 @@ class Collocation:
         self._nlp = self._build_nlp()
         self._solver = ca.nlpsol("collocation", "ipopt", self._nlp, self._opts)
         self._solver_warm = None
+        self._lam_T = self._terminal_costate()
         self._pmp = PMPCheck(problem, N, d)
         self._estimator = MeshErrorEstimator(problem, sc)
         self._layout = self._layout_key()
@@ -499,17 +502,16 @@ class Collocation:
             self.build_time += time.perf_counter() - start
         return self._solver_warm
 
-    def _terminal_costate_function(self):
-        """``(T, x(T), eta, nu) -> lam(T) = d/dx [terminal cost + eta'x_fixed + nu'h]`` (built once)."""
-        if getattr(self, "_lam_T_fn", None) is None:
-            p, nx = self.problem, self.problem.nx
-            T, xT = ca.SX.sym("T"), ca.SX.sym("xT", nx)
-            eta, nu = ca.SX.sym("eta", nx), ca.SX.sym("nu", self._nh)
-            ell = self._terminal_cost(T, xT) + ca.dot(eta, xT)
-            if self._nh:
-                ell += ca.dot(nu, p.terminal_constraints(T, xT))
-            self._lam_T_fn = ca.Function("lam_T", [T, xT, eta, nu], [ca.gradient(ell, xT), ca.gradient(ell, T)])
-        return self._lam_T_fn
+    def _terminal_costate(self):
+        """``(T, x(T), eta, nu) -> (lam(T), d/dT)`` of the terminal Lagrangian
+        ``terminal cost + eta'x(T) + nu'h(T, x(T))`` (eta: the final-state multipliers)."""
+        p, nx = self.problem, self.problem.nx
+        T, xT = ca.SX.sym("T"), ca.SX.sym("xT", nx)
+        eta, nu = ca.SX.sym("eta", nx), ca.SX.sym("nu", self._nh)
+        ell = self._terminal_cost(T, xT) + ca.dot(eta, xT)
+        if self._nh:
+            ell += ca.dot(nu, p.terminal_constraints(T, xT))
+        return ca.Function("lam_T", [T, xT, eta, nu], [ca.gradient(ell, xT), ca.gradient(ell, T)])
 
     def _solution(self, res, x0, ipopt_status, iterations, solve_time):
         p, sc, N = self.problem, self.scheme, self.N
@@ -533,7 +535,7 @@ class Collocation:
         eta[self._fixed] = lam_g[k:k + int(self._fixed.sum())]
         k += int(self._fixed.sum())
         nu_h = lam_g[k:k + self._nh]
-        lam_T, dT = (np.asarray(v).ravel() for v in self._terminal_costate_function()(tf, x_mesh[-1], eta, nu_h))
+        lam_T, dT = (np.asarray(v).ravel() for v in self._lam_T(tf, x_mesh[-1], eta, nu_h))
         lam_c, lam_mesh = costates_from_multipliers(sc, mu, nu_cont, lam_T)
         # controls where the NLP does not define them (t0; Legendre interval ends): the
         # control polynomial there, projected onto the input bounds
@@ -548,8 +550,13 @@ class Collocation:
                 "cost": float(res["f"]), "dT": float(dT[0]) if p.free_time else None}
         pmp, H = self._pmp.summary(sc, grid, lam_c, lam_mesh)
         estimate = max(float(errors.max()), violation / (1.0 + float(np.max(x_scale))))
+        reason = ""
         if ipopt_status == "Solve_Succeeded":
             status = "optimal" if estimate <= self.settings.tolerance else "mesh_unresolved"
+            if status == "mesh_unresolved":
+                k = int(np.argmax(errors))
+                reason = (f"the mesh error estimate {estimate:.2e} exceeds the tolerance "
+                          f"{self.settings.tolerance:.1e} (worst on [{self.mesh[k]:.6g}, {self.mesh[k + 1]:.6g}])")
         else:
             status = ipopt_status
         if sc.end_is_point:
@@ -576,7 +583,29 @@ class Collocation:
             x_mesh=x_mesh, lam_mesh=lam_mesh, pmp=pmp, hamiltonian=H,
             t_collocation=self.t_collocation.copy(), settings=self.settings.to_dict(),
             nlp={"x": w, "lam_x": lam_x, "lam_g": lam_g, "layout": self._layout},
-            ipopt_status=ipopt_status, mesh_error=mesh_error, tf=tf)
+            ipopt_status=ipopt_status, mesh_error=mesh_error, tf=tf, status_reason=reason)
+
+
+def estimated_memory(problem, degree, N):
+    """Bytes a solve of ``N`` intervals needs, about: 130 MB of libraries plus about 600 bytes
+    per collocation point and squared point size (measured: car_tracking needs 182 MB at
+    N = 800 and 497 MB at N = 6400, Radau degree 3)."""
+    width = problem.nx + problem.nu + (0 if problem.path is None else problem.path.size1_out(0))
+    return 130e6 + 600.0 * N * degree * width ** 2
+
+
+def check_memory(problem, degree, N, field="mesh.N"):
+    """Refuse (ValueError naming ``field``) a solve estimated above 80 % of this machine's memory."""
+    need = estimated_memory(problem, degree, N)
+    try:
+        have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError):  # not a POSIX system that says: no check
+        return need
+    if need > 0.8 * have:
+        raise ValueError(f"{field}: {N} intervals of degree {degree} with {problem.nx} states and {problem.nu} "
+                         f"inputs need about {need / 2**30:.1f} GiB, beyond this machine's "
+                         f"{have / 2**30:.1f} GiB; use fewer intervals (or mesh refinement)")
+    return need
 
 
 def _bound_violation(p, xc, uc, xe):

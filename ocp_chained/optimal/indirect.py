@@ -198,6 +198,10 @@ def indirect_check(problem, solution, **options):
     with the reason.
     """
     reason = not_applicable(problem)
+    cap = options.get("max_nodes", 50000)
+    if reason is None and solution.t.size > cap // 2:
+        reason = (f"the solution has {solution.t.size} points, more than half the check's node cap "
+                  f"({cap}): solve_bvp would run out of nodes or memory")
     if reason is not None:
         return {"status": "skipped", "reason": reason}
     return IndirectCheck(problem).run(solution, **options)

@@ -69,6 +69,8 @@ class OptimalSolution:
     refinement : list of dict or None
         The mesh-refinement history, one entry per round (``N``, ``estimate``, ``cost``,
         ``iterations``, ``status``), when the mesh was refined.
+    status_reason : str
+        Why the status is not ``"optimal"`` (empty when it is, and for Ipopt's own statuses).
     nlp : dict
         Raw NLP vectors ``x``, ``lam_x``, ``lam_g`` and a ``layout`` key, for warm starts
         of a solver with the same layout.
@@ -99,6 +101,7 @@ class OptimalSolution:
     mesh_error: dict = field(default_factory=dict, repr=False)
     tf: float = float("nan")
     refinement: list | None = None
+    status_reason: str = ""
 
     @property
     def success(self):

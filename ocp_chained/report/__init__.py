@@ -8,16 +8,15 @@ line marked ``data-timestamp``.
 from __future__ import annotations
 
 import datetime as _dt
-from pathlib import Path
 
 from ..analysis import gap_time, running_cost_history
-from ..compare import write_comparison
 from ..gramians import ucc_report
-from ..io import atomic_write_bytes, atomic_write_text
 from .figures import build_figures, riccati_eigenvalues
 from .html import render
+from .output import write_report
 from .sampled import sampled_report
 from .switching import robustness_for_report, switching_figures, switching_section
+from .x4 import x4_figures, x4_section
 
 __all__ = ["report", "ucc_for_report"]
 
@@ -50,7 +49,6 @@ def report(comparison, out_dir, progress=None, timestamp=None):
     if comparison.problem.simulation["integrator"] == "fixed":  # sampled-data laws: their own page
         return sampled_report(comparison, out_dir, progress, timestamp)
     say = progress or (lambda msg: None)
-    out = Path(out_dir)
     comp = comparison
     say("controllability report of the nominal linear system")
     ucc = ucc_for_report(comp.problem)
@@ -61,14 +59,12 @@ def report(comparison, out_dir, progress=None, timestamp=None):
     if grid is not None:
         say("robustness over the uncertainty box")
     figures += switching_figures(comp, grid)
+    figures += x4_figures(comp)  # X4 vehicles ([Watanabe 2009]): by the problem's model kind
     opt = comp.optimal
     j_opt = running_cost_history(comp.problem, opt.t, opt.x, opt.u)
     gap_times = {name: gap_time(r.trajectory.t, r.trajectory.running_cost, opt.t, j_opt)
                  for name, r in comp.laws.items()}
     stamp = timestamp or _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     say("writing files")
-    write_comparison(comp, out)
-    for k, fig in enumerate(figures, 1):
-        atomic_write_bytes(out / f"figure{k:02d}_{fig.key}.png", fig.png)
-    return atomic_write_text(out / "report.html", render(comp, figures, gap_times, eigen, ucc, stamp,
-                                                         switching_section(comp, grid)))
+    return write_report(comp, out_dir, figures, render(comp, figures, gap_times, eigen, ucc, stamp,
+                                                       switching_section(comp, grid) + x4_section(comp)))

@@ -150,6 +150,10 @@ def summary_section(comp, gap_times):
     ranked = sorted(comp.laws.items(), key=lambda kv: kv[1].metrics.cost)
     for name, res in ranked:
         m, tr = res.metrics, res.trajectory
+        if getattr(tr, "stop_time", None) is not None:  # stopped on its singular surface: no cost
+            parts.append(f"<b>{html.escape(name)}</b> ({html.escape(res.law.title)}) has no cost on the "
+                         f"horizon: it reaches its singular surface at t = {_fmt(tr.stop_time, 6)} and stops.")
+            continue
         lx, lu = cost_split(p, tr.t, tr.x, tr.u)
         extra = (lx - ox) + (lu - ou)
         why = ""

@@ -10,15 +10,13 @@ from __future__ import annotations
 
 import datetime as _dt
 import html
-from pathlib import Path
 
 import numpy as np
 
 from ..analysis import running_cost_history
-from ..compare import write_comparison
-from ..io import atomic_write_bytes, atomic_write_text
-from .figures import OPT_STYLE, Figure, _colors, _png, _subplots
+from .figures import OPT_STYLE, Figure, _colors, _finish, _png, _subplots
 from .html import CSS, _fmt, _matrix, _table, figures_section, notes_section
+from .output import write_report
 
 __all__ = ["sampled_report", "sampled_figures", "PAPER_FIGURES"]
 
@@ -57,13 +55,8 @@ def output_figure(comp, colors):
             ax.axvline(tr.diverged_at, color=colors[name], ls=":", lw=1.0)
     lim = np.abs(ref.values(first.t)[:, 0]).max()
     ax.set_ylim(-1.6 * lim - 1e-12, 1.6 * lim + 1e-12)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel(p.model.states[ref.state])
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, ncol=3)
-    ax.set_title("Tracked output (optimum on its segment; dotted: divergence time)")
-    fig.tight_layout()
-    return _png(fig)
+    return _finish(fig, ax, "t (s)", p.model.states[ref.state],
+                   "Tracked output (optimum on its segment; dotted: divergence time)", ncol=3)
 
 
 def error_control_figure(comp, colors):
@@ -235,10 +228,14 @@ def _page(comp, figures, timestamp):
                 ("mesh", html.escape(", ".join(f"{k} = {v}" for k, v in o.mesh.items())))]
     opt_rows += [(f"mesh convergence: {k.replace('_', ' ')}", _fmt(v)) for k, v in conv.items()
                  if isinstance(v, (int, float)) and not isinstance(v, bool)]
-    best = min(comp.laws.items(), key=lambda kv: kv[1].metrics["segment_cost"])
-    reading = (f"On the segment [{seg.t0:g}, {seg.tf:g}] s the optimum costs J* = {o.cost:.6g}; the cheapest law "
-               f"is {html.escape(best[0])} with J = {best[1].metrics['segment_cost']:.6g}"
-               + (f" ({100 * best[1].metrics['gap']:+.1f} %)." if best[1].metrics["gap"] is not None else "."))
+    costed = [kv for kv in comp.laws.items() if kv[1].metrics["segment_cost"] is not None]
+    best = min(costed, key=lambda kv: kv[1].metrics["segment_cost"]) if costed else None
+    reading = f"On the segment [{seg.t0:g}, {seg.tf:g}] s the optimum costs J* = {o.cost:.6g}; "
+    if best is None:
+        reading += "every law diverges before the segment's end."
+    else:
+        reading += (f"the cheapest law is {html.escape(best[0])} with J = {best[1].metrics['segment_cost']:.6g}"
+                    + (f" ({100 * best[1].metrics['gap']:+.1f} %)." if best[1].metrics["gap"] is not None else "."))
     div = [f"{html.escape(n)} diverges at t = {r.metrics['diverged_at']:.4f} s" for n, r in comp.laws.items()
            if r.metrics["diverged_at"] is not None]
     if div:
@@ -275,13 +272,9 @@ def sampled_report(comp, out_dir, progress=None, timestamp=None):
         The path of ``report.html``.
     """
     say = progress or (lambda msg: None)
-    out = Path(out_dir)
     say("figures")
     figures = sampled_figures(comp)
     stamp = timestamp or _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     say("writing files")
-    write_comparison(comp, out)
-    for k, fig in enumerate(figures, 1):
-        atomic_write_bytes(out / f"figure{k:02d}_{fig.key}.png", fig.png)
-    return atomic_write_text(out / "report.html", _page(comp, figures, stamp))
+    return write_report(comp, out_dir, figures, _page(comp, figures, stamp))
 

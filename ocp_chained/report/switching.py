@@ -30,8 +30,8 @@ __all__ = ["hybrid_laws", "robustness_for_report", "switching_figures", "switchi
 
 
 def hybrid_laws(comp):
-    """The compared laws that are hybrid (have modes), in order."""
-    return {n: r for n, r in comp.laws.items() if isinstance(r.law, HybridLaw)}
+    """The compared laws that are hybrid (have modes) with a Lyapunov function per mode, in order."""
+    return {n: r for n, r in comp.laws.items() if isinstance(r.law, HybridLaw) and r.law.lyapunov}
 
 
 def _scalar_ranges(problem):
