@@ -8,6 +8,8 @@ The public API:
 - :func:`solve_riccati`, :func:`ucc_report`: Riccati solutions, controllability checks.
 - :mod:`ocp_chained.laws`, :func:`simulate`: feedback laws and closed-loop simulation.
 - :func:`compare` -> :class:`Comparison`, :func:`report`: laws against the optimum.
+- :func:`to_control`, :func:`closed_loop`, :func:`linearize`: python-control systems
+  (``FeedbackLaw.to_control`` for a law); :meth:`Comparison.from_json` -> :class:`SavedComparison`.
 - :func:`robustness`: a robust law over the ``[uncertainty]`` box, each true plant against its own optimum.
 """
 from importlib.metadata import PackageNotFoundError, version
@@ -15,6 +17,8 @@ from importlib.metadata import PackageNotFoundError, version
 from . import laws
 from .compare import Comparison, compare
 from .gramians import ucc_report
+from .interop import closed_loop, linearize, to_control
+from .notebook import SavedComparison
 from .optimal import OptimalSolution, solve_optimal
 from .problem import Problem, ProblemError, load_problem
 from .report import report
@@ -30,4 +34,5 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 
 __all__ = ["Problem", "ProblemError", "load_problem", "builtin_names", "solve_optimal",
            "OptimalSolution", "solve_riccati", "ucc_report", "laws", "simulate", "Trajectory",
-           "compare", "Comparison", "report", "robustness", "__version__"]
+           "compare", "Comparison", "SavedComparison", "report", "robustness",
+           "to_control", "closed_loop", "linearize", "__version__"]

@@ -11,17 +11,19 @@ import json
 import os
 import signal
 import sys
+import warnings
 import time
 import tomllib
 
 from . import __version__
 from .compare import compare, run_status, write_comparison
 from .io import ResultFolder, write_solution
-from .laws import law_names
+from .laws import check_problem_laws, law_names, law_parameters
 from .optimal import solve_optimal
 from .presets import load_preset
 from .problem import load_problem
 from .report import report
+from .plugins import allowing_modules
 from .resources import builtin_names, builtin_path
 
 EXIT_OK, EXIT_USAGE, EXIT_NOT_CONVERGED = 0, 2, 3
@@ -63,6 +65,15 @@ def _description(kind, name):
 
 
 def cmd_list(args):
+    if args.laws:  # each law's parameters: name, default, meaning
+        for name, summary in law_names().items():
+            print(f"{name}: {summary}")
+            params = law_parameters(name)
+            for p in params:
+                print(f"    {p.name} = {json.dumps(p.default, default=list)}    {p.doc}".rstrip())
+            if not params:
+                print("    (no parameters)")
+        return EXIT_OK
     rows = [("problem", n, _description("problems", n)) for n in builtin_names("problems")]
     rows += [("law", n, doc) for n, doc in law_names().items()]
     rows += [("preset", n, _description("solvers", n)) for n in builtin_names("solvers")]
@@ -166,6 +177,18 @@ def _law_list(text):
     return names or None
 
 
+def _comparison_problem(args):
+    """The problem of compare/report with ``--law-set`` applied, its [laws] tables checked."""
+    sets = parse_sets(args.set)
+    for key, value in parse_sets(args.law_set, "--law-set", "backstepping.k1=3").items():
+        if key.count(".") != 1:
+            raise UsageError(f"--law-set {key}: expected LAW.PARAMETER=VALUE, e.g. backstepping.k1=3")
+        sets[f"laws.{key}"] = value
+    problem = load_problem(args.problem, sets)
+    check_problem_laws(problem)
+    return problem
+
+
 def _comparison(args, problem):
     comp = compare(problem, laws=_law_list(args.laws), solver=args.solver,
                    progress=_progress(args.quiet), checks=not args.no_checks,
@@ -196,7 +219,7 @@ def _print_comparison(comp):
 
 
 def cmd_compare(args):
-    problem = load_problem(args.problem, parse_sets(args.set))
+    problem = _comparison_problem(args)
     with ResultFolder(args.out, expected_bytes=REPORT_BYTES) as folder:  # checked and locked first
         comp = _comparison(args, problem)
         paths = write_comparison(comp, folder)
@@ -206,13 +229,23 @@ def cmd_compare(args):
 
 
 def cmd_report(args):
-    problem = load_problem(args.problem, parse_sets(args.set))
+    problem = _comparison_problem(args)
     with ResultFolder(args.out, expected_bytes=REPORT_BYTES) as folder:  # checked and locked first
         comp = _comparison(args, problem)
         path = report(comp, folder, progress=_progress(args.quiet))
     _print_comparison(comp)
     print(f"  wrote {path}")
     return EXIT_OK if comp.optimal.success else EXIT_NOT_CONVERGED
+
+
+def cmd_export(args):
+    from .export import export_law  # CasADi code generation: loaded only for this command
+
+    exp = export_law(_comparison_problem(args), args.law, args.out)
+    print(f"{args.law}: C code of {len(exp.functions)} functions for t in [{exp.t_window[0]:g}, "
+          f"{exp.t_window[1]:g}]: " + ", ".join(f.cname + "_eval" for f in exp.functions))
+    print("  wrote " + ", ".join(str(p_) for p_ in (exp.source, exp.header, exp.readme)))
+    return EXIT_OK
 
 
 def _add_comparison_args(p, out_help):
@@ -225,6 +258,9 @@ def _add_comparison_args(p, out_help):
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--no-checks", action="store_true",
                    help="skip the optimum's mesh-convergence and indirect cross-checks")
+    p.add_argument("--law-set", action="append", metavar="LAW.KEY=VALUE",
+                   help="set a law parameter (repeatable), as the problem file's [laws.LAW] table does, "
+                        "e.g. --law-set backstepping.k1=3 (see 'ocp-chained list --laws')")
     p.add_argument("--guess-law", metavar="LAW",
                    help="start Ipopt from this law's closed-loop trajectory (default: the built-in guess)")
 
@@ -235,6 +271,10 @@ def _add_problem_args(p):
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a dotted key of the problem file with a JSON value "
                         "(repeatable), e.g. --set horizon.tf=3 --set boundary.xf=[0,0,2.5]")
+    p.add_argument("--allow-module", action="store_true",
+                   help="let the problem file name a Python module as its model (model.kind = "
+                        "\"pkg.module:factory\"): this imports and RUNS that code, so use it only for "
+                        "files you trust (default: refused)")
 
 
 def build_parser():
@@ -245,6 +285,8 @@ def build_parser():
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     p = sub.add_parser("list", help="list built-in problems, feedback laws and solver presets",
                        description="List built-in problems, feedback laws and solver presets, one per line.")
+    p.add_argument("--laws", action="store_true",
+                   help="list each feedback law with its parameters: default and meaning")
     p.set_defaults(func=cmd_list)
     p = sub.add_parser("show", help="print a validated problem with its defaults resolved",
                        description="Validate a problem and print it, defaults resolved, as JSON.")
@@ -289,7 +331,30 @@ def build_parser():
                                    "embedded), comparison.json, comparison.npz and the figures as PNG.")
     _add_comparison_args(p, "folder for the report files (default: the current folder)")
     p.set_defaults(func=cmd_report)
+    p = sub.add_parser("export", help="write a feedback law as self-contained C code",
+                       description="Write the law of a problem as C code (CasADi code generation; its "
+                                   "tables, e.g. a Riccati spline, as static data): NAME.c, NAME.h with "
+                                   "the call signatures, and README.md.")
+    _add_problem_args(p)
+    p.add_argument("--law", required=True, metavar="NAME", help="the law to export (see 'ocp-chained list')")
+    p.add_argument("--law-set", action="append", metavar="LAW.KEY=VALUE",
+                   help="set a law parameter (repeatable), as the problem file's [laws.LAW] table does")
+    p.add_argument("--out", default=".", metavar="DIR", help="folder for the C files (default: the current folder)")
+    p.set_defaults(func=cmd_export)
+    for name, command in sub.choices.items():  # every subcommand's --help ends with an example
+        command.epilog = "example: " + EXAMPLES.get(name, f"ocp-chained {name} --help")
     return parser
+
+
+EXAMPLES = {
+    "list": "ocp-chained list --laws",
+    "show": "ocp-chained show car_tracking --set horizon.tf=30 --format toml > my_car.toml",
+    "solve": "ocp-chained solve hypersensitive --solver accurate --out runs/hyper",
+    "compare": "ocp-chained compare ppr_tracking --law-set backstepping.k1=9 --out runs/ppr",
+    "report": "ocp-chained report car_tracking --laws sfso,sfno --out report/",
+    "export": "ocp-chained export car_tracking --law sfno --out sfno_c/",
+}
+"""One example line per subcommand, shown at the end of its --help."""
 
 
 def main(argv=None):
@@ -300,7 +365,9 @@ def main(argv=None):
         if not getattr(args, "func", None):
             parser.print_help()
             return EXIT_USAGE
-        return args.func(args)
+        with allowing_modules(getattr(args, "allow_module", False)), warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning  # user modules: code execution, only if allowed
+            return args.func(args)
     except BrokenPipeError:  # e.g. `ocp-chained show X | head`: stop quietly, like other tools
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
@@ -311,6 +378,11 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("ocp-chained: interrupted", file=sys.stderr)
         return 130
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings (e.g. a plugin that failed to load) as one line on stderr."""
+    print(f"ocp-chained: warning: {_one_line(message)}", file=sys.stderr)
 
 
 def _one_line(exc):

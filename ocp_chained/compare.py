@@ -17,7 +17,7 @@ import numpy as np
 from .analysis import LawMetrics, law_metrics, linearisation_controllable, residue
 from .compare_sampled import compare_sampled
 from .io import ResultFolder
-from .laws import HybridLaw, applicable_laws, law_factory, make_law
+from .laws import HybridLaw, applicable_laws, law_factory, make_problem_law
 from .models.uncertain import uncertainty_violations
 from .optimal import solve_optimal
 from .riccati import solve_riccati
@@ -99,6 +99,7 @@ class Comparison:
         for name, res in self.laws.items():
             entry = res.metrics.as_dict()
             entry["title"] = res.law.title
+            entry["params"] = dict(res.law.params)  # what the law ran with (defaults resolved)
             entry["status"], entry["status_time"], entry["status_reason"] = run_status(res.trajectory)
             out["laws"][name] = entry
         for name, reason in self.not_applicable.items():
@@ -116,6 +117,53 @@ class Comparison:
                         f"{name}_residue": res.residue,
                         f"{name}_running_cost": tr.running_cost})
         return out
+
+    def to_dict(self):
+        """The ``comparison.json`` content as plain data (what the file holds: non-finite
+        numbers as ``None``); :meth:`from_json` of the saved file gives it back."""
+        from .notebook import jsonable
+        return jsonable(self.summary())
+
+    @staticmethod
+    def from_json(path):
+        """A saved comparison (``comparison.json``, or its folder), read without recomputing.
+
+        Returns
+        -------
+        ocp_chained.notebook.SavedComparison
+            Read-only; ``to_dict()`` equals the saving comparison's, ``arrays`` holds
+            ``comparison.npz`` where it lies beside the JSON file.
+        """
+        from .notebook import SavedComparison
+        return SavedComparison.read(path)
+
+    def _repr_html_(self):
+        from .notebook import comparison_html
+        return comparison_html(self.to_dict())
+
+    def plot(self, key="errors"):
+        """One figure of the report as a ``matplotlib.figure.Figure`` (no pyplot state).
+
+        Parameters
+        ----------
+        key : str
+            A report figure: ``"errors"``, ``"controls"``, ``"residue"``, ``"cost"``,
+            ``"riccati"``, ``"ucc"``, and where they apply ``"path"`` (car), ``"observer"``
+            (output feedback), ``"ppr_motion"``, ``"ppr_mechanical"``, ``"ppr_chained"`` (PPR).
+
+        Raises
+        ------
+        ValueError
+            For a key that is not a figure of this comparison (listing those that are).
+        """
+        from .report import ucc_for_report
+        from .report.figures import figure_specs, riccati_eigenvalues
+        ucc = ucc_for_report(self.problem) if key == "ucc" else None
+        specs = {spec[0]: spec[4] for spec in figure_specs(self, riccati_eigenvalues(self), ucc)}
+        if key not in specs:
+            raise ValueError(f"key: {key!r} is not a figure of this comparison; expected one of "
+                             f"{list(specs) + ['ucc']}")
+        return specs[key](lambda fig: fig)
 
 
 def write_comparison(comp, out_dir):
@@ -171,7 +219,7 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
         say("Riccati equation of the nominal linear error system")
         riccati = solve_riccati(problem)
     times["riccati_s"] = time.perf_counter() - t0
-    built = [make_law(name, problem, **_shared(name, riccati)) for name in names]
+    built = [make_problem_law(name, problem, **_shared(name, riccati)) for name in names]
     if guess_law is not None and guess_law not in names:
         raise ValueError(f"--guess-law: {guess_law!r} is not among the compared laws {names}")
     not_applicable = {law.name: why for law in built if (why := undefined_law(problem, law)) is not None}

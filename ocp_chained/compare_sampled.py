@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .analysis import chattering, segment_metrics, window_error
-from .laws import applicable_laws, make_law
+from .laws import applicable_laws, make_problem_law
 from .laws.sliding import observer_errors
 from .optimal import solve_optimal
 from .problem import load_problem
@@ -217,7 +217,7 @@ def compare_sampled(problem, laws=None, solver="default", progress=None, checks=
     if not names:
         raise ValueError(f"--laws: no registered law applies to problem {problem.name!r}")
     seg = segment_problem(problem)
-    built = [make_law(n, problem) for n in names]
+    built = [make_problem_law(n, problem) for n in names]
     times, results, study = {}, {}, {}
     for law in built:
         say(f"law {law.name}: sampled-data loop at h = {problem.simulation['h']:g} s")

@@ -46,7 +46,7 @@ _SCHEMA = {
          "boundary": True, "cost": True, "reference": False, "physical": False,
          "bounds": False, "mesh": False, "uncertainty": False, "output_reference": False,
          "simulation": False, "constraints": False, "ipopt": False,
-         "guess": False},
+         "guess": False, "laws": False},
     "model": {"kind": True, "params": False, "error": False, "states": False,
               "inputs": False, "dynamics": False, "outputs": False},
     "physical": {"kind": True, "params": False},
@@ -360,6 +360,12 @@ def _factory_params(kind, params, field):
 
 def _build_model(table, field):
     kind = table["kind"]
+    from .plugins import is_module_kind, resolve_module_kind  # a user module: code, only if allowed
+    if is_module_kind(kind):
+        try:
+            resolve_module_kind(kind)
+        except ValueError as exc:
+            raise ProblemError(f"{field}.kind", str(exc)) from None
     if not isinstance(kind, str) or kind not in model_kinds():
         raise ProblemError(f"{field}.kind", f"unknown model kind {kind!r}; expected one of {model_kinds()}")
     params = _factory_params(kind, table.get("params", {}), f"{field}.params")
@@ -566,6 +572,10 @@ class Problem:
         con = data.get("constraints", {})
         self._path_texts = _expression_list(con.get("path", []), "constraints.path")
         self.path_names = _path_names(con.get("names"), len(self._path_texts))
+        laws = data.get("laws", {})  # [laws.NAME]: a law's parameters (checked against it by laws.law_params)
+        if not isinstance(laws, dict) or not all(isinstance(v, dict) for v in laws.values()):
+            raise ProblemError("laws", "expected tables [laws.NAME] of law parameters, e.g. [laws.backstepping] k1 = 3")
+        self.law_params = copy.deepcopy(laws)
         gs = data.get("guess", {})
         self._guess_texts = {key: _reference_vector(gs[key], n, f"guess.{key}")
                              for key, n in (("x", nx), ("u", nu)) if key in gs}

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .analysis import convergence_rate
-from .laws import make_law
+from .laws import make_problem_law
 from .optimal import solve_optimal
 from .problem import Problem, ProblemError, apply_overrides
 from .simulate import Simulator
@@ -136,7 +136,7 @@ def robustness(problem, law, grid=None, tol=1e-3, n_points=2001, optimum=True, p
     if problem.uncertainty is None:
         raise ProblemError("uncertainty", f"problem {problem.name!r} has no [uncertainty] table")
     names, values = _grid(problem, grid if grid is not None else box_grid(problem))
-    fb = make_law(law, problem) if isinstance(law, str) else law
+    fb = make_problem_law(law, problem) if isinstance(law, str) else law
     table = "physical" if problem.physical is not None else "model"
     shape = tuple(v.size for v in values)
     out = {k: np.full(shape, np.nan) for k in ("final_error", "rate", "peak_input", "cost",

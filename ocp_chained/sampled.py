@@ -27,7 +27,9 @@ single call of compiled CasADi code, no Python loop per step.
 """
 from __future__ import annotations
 
+import os
 import shutil
+import tempfile
 from dataclasses import dataclass
 
 import casadi as ca
@@ -152,7 +154,10 @@ class SampledSimulator:
         if jit is None:
             jit = shutil.which("gcc") is not None or shutil.which("cc") is not None
         self.jit = bool(jit)
-        opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}} if self.jit else {}
+        # the C file and library go to the temporary folder (never the caller's working folder)
+        opts = ({"jit": True, "compiler": "shell",
+                 "jit_options": {"flags": ["-O2"], "directory": tempfile.gettempdir() + os.sep}}
+                if self.jit else {})
         step = ca.Function("step", [s, t], [s_next, record], ["s", "t"], ["s_next", "record"], opts)
         self._step = step
         self._blocks = self._block(self.every)

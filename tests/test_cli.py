@@ -88,3 +88,15 @@ def test_console_script_is_installed():
         pytest.skip("console script not on this interpreter's bin path")
     proc = subprocess.run([str(exe), "list"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and "car_tracking" in proc.stdout
+
+
+def test_every_subcommand_help_ends_with_an_example(capsys):
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert {"list", "show", "solve", "compare", "report"} <= set(sub.choices)
+    for name in sub.choices:
+        with pytest.raises(SystemExit):
+            cli.main([name, "--help"])
+        out = " ".join(capsys.readouterr().out.split())
+        assert name in cli.EXAMPLES and out.endswith(f"example: {cli.EXAMPLES[name]}")
+        assert cli.EXAMPLES[name].startswith(f"ocp-chained {name} ")

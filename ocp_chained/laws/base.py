@@ -78,6 +78,70 @@ class FeedbackLaw:
         xd = np.zeros(self.fn.size1_in(3)) if xd is None else xd
         return np.array(self.fn(t, x, xhat, xd)).ravel()
 
+    def to_control(self, problem=None, name=None):
+        """The law as a python-control controller (``control.NonlinearIOSystem``).
+
+        Its states are the observer's (``xhat1, ...``; none for state feedback), evolving by
+        ``xhat' = f(t, xhat, x, u)`` with ``u`` the law's own output, as in
+        :func:`ocp_chained.simulate`; its output is ``u = fn(t, x, xhat, x_d)``.
+
+        Parameters
+        ----------
+        problem : Problem, optional
+            The problem the law was built for: inputs are named ``problem.state_names`` and
+            outputs ``problem.input_names`` (matching :func:`ocp_chained.interop.to_control`,
+            so ``ct.interconnect`` connects them by name), and ``x_d(t)`` is the problem's
+            reference state. Without it the ports are ``x[i]`` (then ``xd[i]`` for a law that
+            reads the reference state) and ``u[i]``.
+        name : str, optional
+            The system's name (default: the law's name).
+
+        Returns
+        -------
+        control.NonlinearIOSystem
+
+        Raises
+        ------
+        ValueError
+            For a hybrid law (its mode schedule is not a state-space system) or a problem of
+            other dimensions. The singular surface of a law is not watched: python-control
+            integrates through it.
+        """
+        import control as ct  # the one law method that needs python-control
+
+        if hasattr(self, "modes"):
+            raise ValueError(f"law {self.name}: a hybrid law (modes switched by a schedule) has no "
+                             "python-control form; simulate it with ocp_chained.simulate")
+        fn, nh = self.fn, self.nxhat
+        nx, nxd, nu = fn.size1_in(1), fn.size1_in(3), fn.size1_out(0)
+        t, x, xh, xd = (ca.SX.sym(s, n) for s, n in (("t", 1), ("x", nx), ("xhat", nh), ("xd", nxd)))
+        u = fn(t, x, xh, xd)
+        dxh = self.observer.f(t, xh, x, u) if nh else ca.SX(0, 1)
+        both = ca.Function("law", [t, x, xh, xd], [u, dxh])
+        if problem is not None:
+            if (problem.nx, problem.nxd, problem.nu) != (nx, nxd, nu):
+                raise ValueError(f"problem: law {self.name} was built for {nx} states and {nu} inputs, "
+                                 f"not for {problem.name!r} ({problem.nx} and {problem.nu})")
+            inputs, outputs = list(problem.state_names), list(problem.input_names)
+            ref = (lambda tk, w: problem.reference_state(tk)[0]) if nxd else (lambda tk, w: np.zeros(0))
+        else:
+            inputs = [f"x[{i}]" for i in range(nx)] + [f"xd[{i}]" for i in range(nxd)]
+            outputs = [f"u[{i}]" for i in range(nu)]
+            ref = lambda tk, w: w[nx:]  # noqa: E731 (x_d is an input)
+
+        def evaluate(tk, s, w):
+            return both(tk, w[:nx], s, ref(tk, w))
+
+        def output(tk, s, w, params):
+            return np.array(evaluate(tk, s, w)[0]).ravel()
+
+        def update(tk, s, w, params):
+            return np.array(evaluate(tk, s, w)[1]).ravel()
+
+        return ct.NonlinearIOSystem(update if nh else None, output, inputs=inputs, outputs=outputs,
+                                    states=[f"xhat{i + 1}" for i in range(nh)] if nh else None,
+                                    name=name or self.name)
+
 
 _LAWS = {}
 
@@ -94,19 +158,26 @@ def register_law(name, summary, applies=None):
     return deco
 
 
+def _registry():
+    """``_LAWS``, with the laws of installed plugins (entry points, loaded on first use)."""
+    from ..plugins import LAW_GROUP, load_entry_points
+    load_entry_points((LAW_GROUP,))
+    return _LAWS
+
+
 def law_names():
     """Registered law names with a one-line summary each, sorted by name."""
-    return {name: entry[1] for name, entry in sorted(_LAWS.items())}
+    return {name: entry[1] for name, entry in sorted(_registry().items())}
 
 
 def applicable_laws(problem):
     """Names of the registered laws meant for ``problem``, in registration order."""
-    return [name for name, entry in _LAWS.items() if entry[2](problem)]
+    return [name for name, entry in _registry().items() if entry[2](problem)]
 
 
 def law_factory(name):
     """The factory registered under ``name`` (ValueError naming the known laws otherwise)."""
-    if name not in _LAWS:
+    if name not in _registry():
         raise ValueError(f"--laws: unknown law {name!r}; expected one of {sorted(_LAWS)}")
     return _LAWS[name][0]
 
@@ -138,3 +209,135 @@ def make_law(name, problem, **params):
         if key not in allowed:
             raise ValueError(f"law {name}: unknown parameter {key!r}; expected one of {allowed}")
     return factory(problem, **params)
+
+
+SHARED = ("riccati",)
+"""Factory arguments that the comparison hands over (one Riccati solution for every law),
+not parameters a user sets."""
+
+
+@dataclass(frozen=True)
+class LawParameter:
+    """One settable parameter of a law: ``name``, ``default`` and ``doc`` (from the factory's
+    numpydoc "Parameters" section: type, default and meaning, units where the docstring says)."""
+
+    name: str
+    default: object
+    doc: str
+
+
+def law_parameters(name):
+    """The settable parameters of the law ``name``, in the factory's order.
+
+    Returns
+    -------
+    list of LawParameter
+    """
+    factory = law_factory(name)
+    docs = _parameter_docs(inspect.getdoc(factory) or "")
+    return [LawParameter(p.name, p.default, docs.get(p.name, ""))
+            for p in inspect.signature(factory).parameters.values()
+            if p.name != "problem" and p.name not in SHARED]
+
+
+def _parameter_docs(doc):
+    """``{name: "type, default ...: meaning"}`` from a numpydoc Parameters section."""
+    lines = doc.splitlines()
+    try:
+        start = next(i for i, line in enumerate(lines) if line.strip() == "Parameters") + 2
+    except StopIteration:
+        return {}
+    out, names, text = {}, [], []
+
+    def flush():
+        for n in names:
+            out[n] = " ".join(" ".join(text).split())
+
+    for line in lines[start:]:
+        if line.strip() and set(line.strip()) == {"-"}:  # the next section's underline
+            break
+        if line and not line.startswith(" "):
+            if names:
+                flush()
+                if not line.strip():
+                    break
+            head, _, kind = line.partition(":")
+            names, text = [n.strip() for n in head.split(",")], [kind.strip() + ":"] if kind.strip() else []
+        elif names:
+            text.append(line.strip())
+    if names:
+        flush()
+    return {k: v.rstrip(":") for k, v in out.items()}
+
+
+def check_law_params(name, params, field):
+    """Validate user-given parameters of the law ``name`` (from ``[laws.NAME]`` or ``--law-set``).
+
+    A key must be a settable parameter; a value must have the kind of its default (a
+    number for a number, ``true``/``false`` for a flag, a string for a string; any JSON value
+    where the default is ``None`` or a list). The factory checks ranges when the law is built.
+
+    Raises
+    ------
+    ValueError
+        ``"{field}.KEY: ..."`` naming the key and listing the valid ones.
+    """
+    if not isinstance(params, dict):
+        raise ValueError(f"{field}: expected a table of the law's parameters, got {params!r}")
+    known = {p.name: p for p in law_parameters(name)}
+    for key, value in params.items():
+        if key not in known:
+            raise ValueError(f"{field}.{key}: unknown parameter of law {name!r}; expected one of {sorted(known)}")
+        default = known[key].default
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if isinstance(default, bool):
+            ok = isinstance(value, bool)
+        elif isinstance(default, (int, float)):
+            ok = number
+        elif isinstance(default, str):
+            ok = isinstance(value, str)
+        else:
+            ok = value is None or number or isinstance(value, (str, bool, list, tuple, dict))
+        if not ok:
+            raise ValueError(f"{field}.{key}: expected a value like the default {default!r} "
+                             f"({type(default).__name__}), got {value!r}")
+    return dict(params)
+
+
+def law_params(problem, name):
+    """The parameters the problem's ``[laws.NAME]`` table gives the law ``name``, validated
+    (:func:`check_law_params`, field ``laws.NAME``); ``{}`` when it gives none."""
+    return check_law_params(name, problem.law_params.get(name, {}), f"laws.{name}")
+
+
+def check_problem_laws(problem):
+    """Validate every ``[laws.NAME]`` table of ``problem`` (before any computing).
+
+    Raises
+    ------
+    ValueError
+        ``"laws.NAME: unknown law ..."`` or ``"laws.NAME.KEY: ..."``.
+    """
+    for name in problem.law_params:
+        if name not in _registry():
+            raise ValueError(f"laws.{name}: unknown law; expected one of {sorted(_LAWS)}")
+        law_params(problem, name)
+
+
+def make_problem_law(name, problem, **extra):
+    """:func:`make_law` with the parameters of the problem's ``[laws.NAME]`` table (and
+    ``extra``, e.g. a shared Riccati solution); a parameter the factory rejects is named as
+    the problem file names it (``laws.NAME.KEY``)."""
+    params = law_params(problem, name)
+    try:
+        return make_law(name, problem, **params, **extra)
+    except ValueError as exc:
+        text = str(exc)
+        head = f"law {name}: "
+        if params and text.startswith(head):
+            rest = text[len(head):]
+            key = next((k for k in params if rest.startswith((f"{k}:", f"{k} "))), None)
+            if key is not None:
+                raise ValueError(f"laws.{name}.{key}: {rest[len(key):].lstrip(': ')}") from None
+            raise ValueError(f"laws.{name}: {rest}") from None
+        raise

@@ -17,14 +17,21 @@ def register(kind):
     return deco
 
 
+def _registry():
+    """``_REGISTRY``, with the models of installed plugins (entry points, loaded on first use)."""
+    from ..plugins import MODEL_GROUP, load_entry_points
+    load_entry_points((MODEL_GROUP,))
+    return _REGISTRY
+
+
 def model_kinds():
     """Names of the registered model kinds, sorted."""
-    return sorted(_REGISTRY)
+    return sorted(_registry())
 
 
 def model_factory(kind):
     """The factory registered under ``kind`` (ValueError listing the known kinds otherwise)."""
-    if kind not in _REGISTRY:
+    if kind not in _registry():
         raise ValueError(f"model.kind: unknown model {kind!r}; expected one of {model_kinds()}")
     return _REGISTRY[kind]
 

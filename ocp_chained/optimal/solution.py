@@ -113,6 +113,36 @@ class OptimalSolution:
         """Whether Ipopt converged (``"optimal"`` or ``"mesh_unresolved"``)."""
         return self.ipopt_status == "Solve_Succeeded"
 
+    def _repr_html_(self):
+        from ..notebook import solution_html
+        return solution_html(self)
+
+    def plot(self, kind="states", problem=None):
+        """The optimal states or controls against time as a ``matplotlib.figure.Figure`` (the
+        report's figure with the optimum alone; no pyplot state).
+
+        Parameters
+        ----------
+        kind : {"states", "controls"}
+        problem : Problem, optional
+            Names the axes (default ``x1, x2, ...`` / ``u1, u2, ...``).
+        """
+        from types import SimpleNamespace
+
+        from ..report.figures import controls_figure, errors_figure
+        draw = {"states": errors_figure, "controls": controls_figure}
+        if kind not in draw:
+            raise ValueError(f"kind: expected one of {list(draw)}, got {kind!r}")
+        nx, nu = self.x.shape[1], self.u.shape[1]
+        if problem is None:
+            problem = SimpleNamespace(nx=nx, nu=nu, is_tracking=False,
+                                      state_names=tuple(f"x{i + 1}" for i in range(nx)),
+                                      input_names=tuple(f"u{j + 1}" for j in range(nu)))
+        elif (problem.nx, problem.nu) != (nx, nu):
+            raise ValueError(f"problem: {problem.name!r} has {problem.nx} states and {problem.nu} inputs, "
+                             f"the solution {nx} and {nu}")
+        return draw[kind](SimpleNamespace(problem=problem, optimal=self, laws={}), {}, render=lambda fig: fig)
+
     def __repr__(self):
         return (f"<OptimalSolution {self.problem!r}: {self.status}, cost={self.cost:.12g}, "
                 f"{self.iterations} iterations, {self.mesh['scheme']} d={self.mesh['degree']} "

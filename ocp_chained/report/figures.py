@@ -48,8 +48,8 @@ def _png(fig):
     return buf.getvalue()
 
 
-def _finish(fig, ax, xlabel, ylabel, title, log=False, ncol=1):
-    """Labels, grid, legend and layout of a one-axis figure; returns its PNG."""
+def _finish(fig, ax, xlabel, ylabel, title, log=False, ncol=1, render=_png):
+    """Labels, grid, legend and layout of a one-axis figure; returns ``render(fig)`` (its PNG)."""
     ax.set_xlabel(xlabel)
     if ylabel:
         ax.set_ylabel(ylabel)
@@ -57,7 +57,7 @@ def _finish(fig, ax, xlabel, ylabel, title, log=False, ncol=1):
     ax.legend(fontsize=8, ncol=ncol)
     ax.set_title(title)
     fig.tight_layout()
-    return _png(fig)
+    return render(fig)
 
 
 def _colors(names):
@@ -73,7 +73,7 @@ def _law_lines(ax, comp, get, colors, optimum=None):
         ax.plot(t, y, color=colors[name], lw=1.2, label=name)
 
 
-def errors_figure(comp, colors):
+def errors_figure(comp, colors, render=_png):
     p, opt = comp.problem, comp.optimal
     n = p.nx
     cols = 2 if n > 3 else 1
@@ -92,10 +92,10 @@ def errors_figure(comp, colors):
         ax.set_xlabel("t")
     fig.suptitle("Tracking errors" if p.is_tracking else "States")
     fig.tight_layout()
-    return _png(fig)
+    return render(fig)
 
 
-def controls_figure(comp, colors):
+def controls_figure(comp, colors, render=_png):
     p, opt = comp.problem, comp.optimal
     fig, axes = _subplots(p.nu, 1, figsize=(9, 2.2 * p.nu + 0.6), sharex=True, squeeze=False)
     for j, ax in enumerate(axes[:, 0]):
@@ -107,43 +107,44 @@ def controls_figure(comp, colors):
     axes[-1, 0].set_xlabel("t")
     fig.suptitle("Feedback controls" + (" v = u - u_d" if p.is_tracking else ""))
     fig.tight_layout()
-    return _png(fig)
+    return render(fig)
 
 
-def residue_figure(comp, colors):
+def residue_figure(comp, colors, render=_png):
     fig, ax = _subplots(figsize=(9, 3.6))
     for name, res in comp.laws.items():
         e2 = np.sum(res.residue ** 2, axis=1)
         ax.semilogy(res.trajectory.t, np.maximum(e2, 1e-30), color=colors[name], lw=1.2, label=name)
-    return _finish(fig, ax, "t", "||E(t)||²", "Optimality residue with λ = P(t) x", log=True)
+    return _finish(fig, ax, "t", "||E(t)||²", "Optimality residue with λ = P(t) x", log=True, render=render)
 
 
-def cost_figure(comp, colors):
+def cost_figure(comp, colors, render=_png):
     opt = comp.optimal
     fig, ax = _subplots(figsize=(9, 3.6))
     _law_lines(ax, comp, lambda r: (r.trajectory.t, r.trajectory.running_cost), colors,
                (opt.t, running_cost_history(comp.problem, opt.t, opt.x, opt.u)))
-    return _finish(fig, ax, "t", "½∫₀ᵗ (x'Qx + u'Ru)", "Accumulated running cost")
+    return _finish(fig, ax, "t", "½∫₀ᵗ (x'Qx + u'Ru)", "Accumulated running cost", render=render)
 
 
-def riccati_figure(comp, eigen):
+def riccati_figure(comp, eigen, render=_png):
     p = comp.problem
     t, eig = eigen
     fig, ax = _subplots(figsize=(9, 3.4))
     for k in range(eig.shape[1]):
         ax.semilogy(t, eig[:, k], lw=1.2, label=f"λ{k + 1}")
     return _finish(fig, ax, "t", "eigenvalues of P(t)",
-                   "Riccati solution of the nominal linear error system", log=True, ncol=p.nx)
+                   "Riccati solution of the nominal linear error system", log=True, ncol=p.nx, render=render)
 
 
-def ucc_figure(ucc):
+def ucc_figure(ucc, render=_png):
     fig, ax = _subplots(figsize=(9, 3.4))
     ax.semilogy(ucc.t, ucc.lambda_min, lw=1.4, label="λ_min W_c(t, t+δ)")
     ax.semilogy(ucc.t, ucc.lambda_max, lw=1.0, ls="--", label="λ_max W_c(t, t+δ)")
-    return _finish(fig, ax, "t", None, f"Controllability Gramian over windows δ = {ucc.window:g} ({ucc.verdict})", log=True)
+    return _finish(fig, ax, "t", None, f"Controllability Gramian over windows δ = {ucc.window:g} ({ucc.verdict})", log=True,
+                   render=render)
 
 
-def car_path_figure(comp, colors):
+def car_path_figure(comp, colors, render=_png):
     p, opt = comp.problem, comp.optimal
     fig, ax = _subplots(figsize=(7.5, 5.5))
     ref = p.reference_state(np.linspace(p.t0, p.tf, 800))
@@ -155,10 +156,10 @@ def car_path_figure(comp, colors):
         xp = physical_path(p, tr.t, tr.x, tr.xd)
         ax.plot(xp[:, 0], xp[:, 1], color=colors[name], lw=1.1, label=name)
     ax.set_aspect("equal", adjustable="datalim")
-    return _finish(fig, ax, "x_c", "y_c", "Guide-point path in the plane")
+    return _finish(fig, ax, "x_c", "y_c", "Guide-point path in the plane", render=render)
 
 
-def ppr_snapshots_figure(comp, name):
+def ppr_snapshots_figure(comp, name, render=_png):
     p = comp.problem
     tr = comp.laws[name].trajectory
     lbar = _ppr_lbar(p)
@@ -172,10 +173,11 @@ def ppr_snapshots_figure(comp, name):
         ax.plot([rx, rx + lbar * np.cos(th)], [ry, ry + lbar * np.sin(th)], color="tab:blue", lw=1)
         ax.plot(rx, ry, "o", mfc="none", color="tab:blue", ms=4)
     ax.set_aspect("equal", adjustable="datalim")
-    return _finish(fig, ax, "x", "y", f"{name}: third joint (circle) and link 3, every 0.25 s on [0, 8] s")
+    return _finish(fig, ax, "x", "y", f"{name}: third joint (circle) and link 3, every 0.25 s on [0, 8] s",
+                   render=render)
 
 
-def ppr_coordinates_figure(comp, name, mechanical):
+def ppr_coordinates_figure(comp, name, mechanical, render=_png):
     p = comp.problem
     tr = comp.laws[name].trajectory
     fig, (a1, a2) = _subplots(2, 1, figsize=(9, 5.4), sharex=True)
@@ -201,10 +203,10 @@ def ppr_coordinates_figure(comp, name, mechanical):
         ax.legend(fontsize=8, ncol=3)
     a2.set_xlabel("t")
     fig.tight_layout()
-    return _png(fig)
+    return render(fig)
 
 
-def observer_figure(comp, colors):
+def observer_figure(comp, colors, render=_png):
     fig, ax = _subplots(figsize=(9, 3.4))
     for name, res in comp.laws.items():
         if res.law.observer is None:
@@ -212,7 +214,7 @@ def observer_figure(comp, colors):
         tr = res.trajectory
         err = np.linalg.norm(tr.x[:, 1:] - tr.xhat, axis=1)
         ax.semilogy(tr.t, np.maximum(err, 1e-30), color=colors[name], lw=1.2, label=name)
-    return _finish(fig, ax, "t", "||z - ẑ||", "Observer estimation error", log=True)
+    return _finish(fig, ax, "t", "||z - ẑ||", "Observer estimation error", log=True, render=render)
 
 
 def riccati_eigenvalues(comp, num=600):
@@ -231,56 +233,64 @@ def build_figures(comp, eigen, ucc=None):
 
     ``eigen`` is ``(t, eigenvalues of P(t))`` on the horizon (:func:`riccati_eigenvalues`).
     """
+    return [Figure(key, title, caption, source, draw(_png))
+            for key, title, caption, source, draw in figure_specs(comp, eigen, ucc)]
+
+
+def figure_specs(comp, eigen, ucc=None):
+    """The figures of a comparison, undrawn: ``(key, title, caption, source, draw)`` in report
+    order, where ``draw(render)`` makes the matplotlib figure and returns ``render(figure)``
+    (:func:`build_figures` renders PNGs; ``Comparison.plot`` returns the figure itself)."""
     p = comp.problem
     colors = _colors(list(comp.laws))
     chained = p.model.kind == "chained" and p.is_tracking
     source_err = "[NearOpt] Fig. 1a/1c, 2a" if chained else ""
     figs = [
-        Figure("errors", "Tracking errors against time",
-               "Each state of the error system under each law (thin) and along the true optimum "
-               "(thick grey). A law close to optimal follows the grey curve.", source_err,
-               errors_figure(comp, colors)),
-        Figure("controls", "Controls against time",
-               "The feedback part of the input. Differences here are where a law spends more "
-               "control effort than the optimum.", "[NearOpt] Fig. 1b/1d" if chained else "",
-               controls_figure(comp, colors)),
-        Figure("residue", "Optimality residue ||E(t)||²",
-               "How far λ = P(t)x is from satisfying the costate equation under each law (zero "
-               "along the optimum of the linear problem). Log scale.",
-               "[NearOpt] Fig. 1e" if chained else "", residue_figure(comp, colors)),
-        Figure("cost", "Accumulated running cost",
-               "Where each law's cost is incurred; the vertical distance to the grey curve at the "
-               "end is the gap to the optimum.", "", cost_figure(comp, colors)),
+        ("errors", "Tracking errors against time",
+         "Each state of the error system under each law (thin) and along the true optimum "
+         "(thick grey). A law close to optimal follows the grey curve.", source_err,
+         lambda r: errors_figure(comp, colors, render=r)),
+        ("controls", "Controls against time",
+         "The feedback part of the input. Differences here are where a law spends more "
+         "control effort than the optimum.", "[NearOpt] Fig. 1b/1d" if chained else "",
+         lambda r: controls_figure(comp, colors, render=r)),
+        ("residue", "Optimality residue ||E(t)||²",
+         "How far λ = P(t)x is from satisfying the costate equation under each law (zero "
+         "along the optimum of the linear problem). Log scale.",
+         "[NearOpt] Fig. 1e" if chained else "", lambda r: residue_figure(comp, colors, render=r)),
+        ("cost", "Accumulated running cost",
+         "Where each law's cost is incurred; the vertical distance to the grey curve at the "
+         "end is the gap to the optimum.", "", lambda r: cost_figure(comp, colors, render=r)),
     ]
     if p.physical is not None and p.physical.kind == "car_like":
-        figs.append(Figure("path", "Path in the plane",
-                           "The car's guide point (x_c, y_c) = (x1, x2) under each law, the optimum "
-                           "and the reference (black).", "[NearOpt] Fig. 1f",
-                           car_path_figure(comp, colors)))
+        figs.append(("path", "Path in the plane",
+                     "The car's guide point (x_c, y_c) = (x1, x2) under each law, the optimum "
+                     "and the reference (black).", "[NearOpt] Fig. 1f",
+                     lambda r: car_path_figure(comp, colors, render=r)))
     if any(r.law.observer is not None for r in comp.laws.values()):
-        figs.append(Figure("observer", "Observer error",
-                           "Norm of the estimation error of the LTV observer (58)-(60).",
-                           "[NearOpt] Fig. 2d", observer_figure(comp, colors)))
+        figs.append(("observer", "Observer error",
+                     "Norm of the estimation error of the LTV observer (58)-(60).",
+                     "[NearOpt] Fig. 2d", lambda r: observer_figure(comp, colors, render=r)))
     if p.physical is not None and p.physical.kind == "ppr":
         name = "backstepping" if "backstepping" in comp.laws else next(iter(comp.laws))
         figs += [
-            Figure("ppr_motion", "Motion of the third joint and link",
-                   "Snapshots every 0.25 s of joint 3 (circle) and link 3 (to its centre of "
-                   "percussion) under the law, with the reference joint path.", "[Aneke 2003] Fig. 2",
-                   ppr_snapshots_figure(comp, name)),
-            Figure("ppr_mechanical", "Mechanical coordinates and torques",
-                   "r_x, r_y, θ and the actuator forces τ_x, τ_y from the feedback map (30).",
-                   "[Aneke 2003] Fig. 3", ppr_coordinates_figure(comp, name, True)),
-            Figure("ppr_chained", "Second-order chained coordinates and inputs",
-                   "x1, x2, x3 and u1, u2 of the chained form (32).", "[Aneke 2003] Fig. 4",
-                   ppr_coordinates_figure(comp, name, False)),
+            ("ppr_motion", "Motion of the third joint and link",
+             "Snapshots every 0.25 s of joint 3 (circle) and link 3 (to its centre of "
+             "percussion) under the law, with the reference joint path.", "[Aneke 2003] Fig. 2",
+             lambda r: ppr_snapshots_figure(comp, name, render=r)),
+            ("ppr_mechanical", "Mechanical coordinates and torques",
+             "r_x, r_y, θ and the actuator forces τ_x, τ_y from the feedback map (30).",
+             "[Aneke 2003] Fig. 3", lambda r: ppr_coordinates_figure(comp, name, True, render=r)),
+            ("ppr_chained", "Second-order chained coordinates and inputs",
+             "x1, x2, x3 and u1, u2 of the chained form (32).", "[Aneke 2003] Fig. 4",
+             lambda r: ppr_coordinates_figure(comp, name, False, render=r)),
         ]
-    figs.append(Figure("riccati", "Eigenvalues of the Riccati solution P(t)",
-                       "The weight of the costate parametrisation λ = P(t)x used by the residue "
-                       "(and by the [NearOpt] laws).", "", riccati_figure(comp, eigen)))
+    figs.append(("riccati", "Eigenvalues of the Riccati solution P(t)",
+                 "The weight of the costate parametrisation λ = P(t)x used by the residue "
+                 "(and by the [NearOpt] laws).", "", lambda r: riccati_figure(comp, eigen, render=r)))
     if ucc is not None:
-        figs.append(Figure("ucc", "Uniform complete controllability",
-                           "Smallest and largest eigenvalue of the controllability Gramian of the "
-                           "nominal linear system over sliding windows; a downward trend of λ_min "
-                           "means controllability is not uniform.", "", ucc_figure(ucc)))
+        figs.append(("ucc", "Uniform complete controllability",
+                     "Smallest and largest eigenvalue of the controllability Gramian of the "
+                     "nominal linear system over sliding windows; a downward trend of λ_min "
+                     "means controllability is not uniform.", "", lambda r: ucc_figure(ucc, render=r)))
     return figs

@@ -138,7 +138,26 @@ def laws_section(comp):
             "horizon, initial state and cost. The residue E(t) = Ṗx + P f + Qx + (∂f/∂x)'Px measures "
             "how far λ = P(t)x is from the costate equation; the rate is the fitted exponential "
             "decay of ‖x(t)‖ on the second half of the horizon.</p>"
-            + _table(header, rows, left=2) + "</section>")
+            + _table(header, rows, left=2) + _parameters_list(comp) + "</section>")
+
+
+def _parameters_list(comp):
+    """Each law's parameters as it ran (defaults resolved), and the laws not simulated."""
+    items = []
+    for name, res in comp.laws.items():
+        params = ", ".join(f"{k} = {_param(v)}" for k, v in res.law.params.items())
+        items.append(f"<li><b>{html.escape(name)}</b>: {html.escape(params) or 'no parameters'}</li>")
+    for name, reason in getattr(comp, "not_applicable", {}).items():
+        items.append(f"<li><b>{html.escape(name)}</b>: not applicable, {html.escape(reason)}</li>")
+    return "<p>Parameters each law ran with:</p><ul class=\"params\">" + "".join(items) + "</ul>"
+
+
+def _param(value):
+    if isinstance(value, float):
+        return _fmt(value, 6)
+    if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
+        return "[" + ", ".join(_param(v) for v in (value.tolist() if hasattr(value, "tolist") else value)) + "]"
+    return str(value)
 
 
 def summary_section(comp, gap_times):
