@@ -14,11 +14,23 @@ The right-hand sides are the problem's own CasADi Functions (built once per syst
 numbers), so a python-control simulation integrates exactly the equations of
 :func:`ocp_chained.simulate`. The reference state ``x_d(t)`` of a tracking problem comes from
 the problem's dense reference solution (:meth:`Problem.reference_state`).
+
+python-control integrates with ``scipy.integrate.solve_ivp`` at its default tolerances
+(``rtol = 1e-3``); to reproduce :func:`ocp_chained.simulate` to 1e-6 pass
+``solve_ivp_method="DOP853", solve_ivp_kwargs={"rtol": 1e-11, "atol": 1e-13}`` (``"Radau"`` for
+the stiff LTV observer of the output-feedback laws)::
+
+    sys, X0 = oc.closed_loop(problem, law)
+    r = ct.input_output_response(sys, t, 0, X0, solve_ivp_method="DOP853",
+                                 solve_ivp_kwargs={"rtol": 1e-11, "atol": 1e-13})
 """
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+
+from .optimal import solve_optimal
+from .problem import load_problem
 
 __all__ = ["to_control", "closed_loop", "linearize"]
 
@@ -66,8 +78,7 @@ class _Plant:
         key = tuple(sorted(values.items()))
         if key in self._built:
             return self._built[key]
-        from .problem import load_problem  # a new parameter set: the problem rebuilt once
-        changed = {f"{self.table}.params.{k}": v for k, v in values.items()}
+        changed = {f"{self.table}.params.{k}": v for k, v in values.items()}  # rebuilt once per set
         return self._functions(load_problem(self.problem.source_data, changed), key)
 
     def _eval(self, t, q, v, params):
@@ -165,7 +176,6 @@ def _operating_points(problem, t, along, solution):
     if along != "optimum":
         raise ValueError(f"along: expected 'reference' or 'optimum', got {along!r}")
     if solution is None:
-        from .optimal import solve_optimal
         solution = solve_optimal(problem)
     ts = np.asarray(solution.t, float)
     if np.any(np.diff(ts) <= 0):

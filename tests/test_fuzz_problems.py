@@ -4,8 +4,6 @@ or exit 2 with one line, never a traceback, never a hang (30 s each). The larger
 import importlib.util
 from pathlib import Path
 
-import pytest
-
 _SPEC = importlib.util.spec_from_file_location(
     "fuzz_problems", Path(__file__).resolve().parent.parent / "benchmarks" / "fuzz_problems.py")
 fuzz = importlib.util.module_from_spec(_SPEC)

@@ -89,6 +89,9 @@ def test_bad_input():
     car = oc.load_problem("car_tracking")
     with pytest.raises(ValueError, match="built for"):
         make_law("sfso", car).to_control(oc.load_problem("ppr_tracking"))
+    uni = oc.load_problem("unicycle_switching")
+    with pytest.raises(ValueError, match="hybrid law"):
+        make_law("scaling_switching", uni).to_control(uni)
 
 
 def _fd_jacobians(problem, t, x, u, h=1e-6):
@@ -153,7 +156,7 @@ def test_gramian_against_python_control():
         assert np.allclose(ct.gram(s, "c"), W_inf, rtol=1e-10, atol=0)
     except ct.ControlSlycot:
         pass
-    # W_c of eq. (12) over [0, d] is int_0^d Phi(0, s) B B' Phi(0, s)' ds; for (-A, B) that is
+    # W_c ([NearOpt] eq. 12) over [0, d] is int_0^d Phi(0, s) B B' Phi(0, s)' ds; for (-A, B) that is
     # int_0^d e^{As} B B' e^{A's} ds = W_inf - e^{Ad} W_inf e^{A'd}
     for d in (1.5, 15.0):
         W = gramian(LTVSystem(-s.A, s.B, span=(0.0, d)), 0.0, d, rtol=1e-10)[0]

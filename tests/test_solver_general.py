@@ -326,7 +326,7 @@ def test_terminal_weight_with_partly_fixed_final_state():
     def J(b):
         a = 2 - b / 3
         return 0.5 * (a * a + a * b + b * b / 3) + 0.5 * s * (a + b / 2) ** 2
-    c0, c1, c2 = J(0.0), (J(1.0) - J(-1.0)) / 2, (J(1.0) + J(-1.0)) / 2 - J(0.0)
+    c1, c2 = (J(1.0) - J(-1.0)) / 2, (J(1.0) + J(-1.0)) / 2 - J(0.0)  # J = J(0) + c1 b + c2 b^2
     b_star = -c1 / (2 * c2)
     exact = J(b_star)
     p = oc.load_problem("double_integrator_partial", {"cost.terminal": [0.0, s]})

@@ -106,7 +106,11 @@ def optimum_section(comp):
     status_cls = "ok" if o.status == "optimal" else "bad"
     rows = [("status", f'<span class="{status_cls}">{html.escape(o.status)}</span>'),
             ("optimal cost J*", _fmt(o.cost, 10)), ("Ipopt iterations", str(o.iterations)),
-            ("mesh", html.escape(", ".join(f"{k} = {v}" for k, v in o.mesh.items())))]
+            ("mesh", html.escape(", ".join(f"{k} = {v}" for k, v in o.mesh.items()))),
+            ("mesh error estimate (tolerance)",
+             f"{_fmt(o.mesh_error.get('estimate'))} ({_fmt(o.mesh_error.get('tolerance'))})")]
+    if o.status_reason:
+        rows.append(("why not optimal", html.escape(o.status_reason)))
     rows += [(f"PMP {k.replace('_', ' ')}", _fmt(v)) for k, v in o.pmp.items()
              if not isinstance(v, (list, dict))]  # lists (e.g. constrained arcs): not a scalar cell
     for label, data in (("mesh convergence", o.convergence), ("indirect cross-check", o.indirect)):
