@@ -365,8 +365,9 @@ def main(argv=None):
         if not getattr(args, "func", None):
             parser.print_help()
             return EXIT_USAGE
+        # user modules (code execution) only with --allow-module; warnings as one line each
         with allowing_modules(getattr(args, "allow_module", False)), warnings.catch_warnings():
-            warnings.showwarning = _one_line_warning  # user modules: code execution, only if allowed
+            warnings.showwarning = _one_line_warning
             return args.func(args)
     except BrokenPipeError:  # e.g. `ocp-chained show X | head`: stop quietly, like other tools
         devnull = os.open(os.devnull, os.O_WRONLY)
