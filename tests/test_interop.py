@@ -137,8 +137,8 @@ def _msd():
 def test_riccati_against_python_control():
     p = _msd()
     s = linearize(p, 0.0)
-    P_ct, _, K_ct = ct.care(s.A, s.B, p.Q, p.R)
-    K_lqr, P_lqr, _ = ct.lqr(s, p.Q, p.R)
+    P_ct, _, K_ct = ct.care(s.A, s.B, p.Q, p.R, method="slycot")  # SLICOT SB02MD: independent of scipy
+    K_lqr, P_lqr, _ = ct.lqr(s, p.Q, p.R, method="slycot")
     P = solve_are(s.A, s.B, p.Q, p.R)
     scale = np.abs(P).max()
     assert np.abs(P - P_ct).max() < 1e-10 * scale and np.abs(P - P_lqr).max() < 1e-10 * scale
@@ -152,10 +152,8 @@ def test_gramian_against_python_control():
     p = _msd()
     s = linearize(p, 0.0)
     W_inf = ct.lyap(s.A, s.B @ s.B.T)  # A W + W A' + B B' = 0: the infinite-horizon Gramian
-    try:  # control.gram (needs slycot) solves the same equation
-        assert np.allclose(ct.gram(s, "c"), W_inf, rtol=1e-10, atol=0)
-    except ct.ControlSlycot:
-        pass
+    # control.gram (SLICOT) solves the same equation independently of scipy's lyap
+    assert np.allclose(ct.gram(s, "c"), W_inf, rtol=1e-10, atol=0)
     # W_c ([NearOpt] eq. 12) over [0, d] is int_0^d Phi(0, s) B B' Phi(0, s)' ds; for (-A, B) that is
     # int_0^d e^{As} B B' e^{A's} ds = W_inf - e^{Ad} W_inf e^{A'd}
     for d in (1.5, 15.0):
