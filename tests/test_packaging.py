@@ -44,10 +44,8 @@ def test_readme_starts_with_two_setup_commands_and_ci_runs_the_second():
     commands = _readme_commands()
     assert len(commands) == 2
     assert "ocp-chained" in commands[0] and "pytest" in commands[1]
-    # .ci/run extracts the same two lines from README's first code block and runs them
+    # .ci/run runs both lines verbatim, in a fresh clone with nothing beside it
     ci = (ROOT / ".ci" / "run").read_text()
-    extract = re.search(r"mapfile -t commands < <\((awk .*?)\)\n", ci).group(1)
-    out = subprocess.run(["bash", "-c", f"{extract} < README.md"], capture_output=True, text=True,
-                         cwd=ROOT, check=True).stdout.splitlines()
-    assert out == commands
-    assert 'bash -c "$command"' in ci and "git clone" in ci
+    lines = [line.strip() for line in ci.splitlines()]
+    assert commands[0] in lines and commands[1] in lines
+    assert lines.index(commands[1]) > lines.index(commands[0]) > lines.index(next(x for x in lines if "git clone" in x))
