@@ -239,7 +239,7 @@ def running_cost_history(problem, t, x, u):
     problem's running cost, :attr:`Problem.lagrange`)."""
     t = np.asarray(t, dtype=float)
     L = np.asarray(problem.lagrange.map(t.size)(t.reshape(1, -1), np.asarray(x).T, np.asarray(u).T)).ravel()
-    return np.concatenate([[0.0], np.cumsum(0.5 * np.diff(t) * (L[1:] + L[:-1]))])
+    return cumulative_trapezoid(L, t, initial=0.0)
 
 
 def cost_split(problem, t, x, u, cumulative=False):

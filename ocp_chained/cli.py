@@ -20,7 +20,7 @@ from .compare import compare, run_status, write_comparison
 from .io import ResultFolder, write_solution
 from .laws import check_problem_laws, law_names, law_parameters
 from .optimal import solve_optimal
-from .presets import load_preset
+from .presets import load_preset, resolve_settings
 from .problem import load_problem
 from .report import report
 from .plugins import allowing_modules
@@ -149,9 +149,9 @@ def cmd_solve(args):
 
 def _solution_bytes(problem, preset):
     """About the size of solution.json + .npz: t, x, u, lam at every point of the mesh."""
-    N = problem.mesh.get("N", preset.N) if problem.grid is None else problem.grid.size - 1
-    degree = problem.mesh.get("degree", preset.degree)
-    return 8 * (N * (degree + 1) + 1) * (1 + 2 * problem.nx + problem.nu) + 65536
+    settings = resolve_settings(problem, preset)
+    N = settings.N if problem.grid is None else problem.grid.size - 1
+    return 8 * (N * (settings.degree + 1) + 1) * (1 + 2 * problem.nx + problem.nu) + 65536
 
 
 def _say_uncertified(sol):

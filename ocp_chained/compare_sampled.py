@@ -28,7 +28,6 @@ from .analysis import chattering, segment_metrics, window_error
 from .laws import applicable_laws, make_problem_law
 from .laws.sliding import observer_errors
 from .optimal import solve_optimal
-from .problem import load_problem
 from .sampled import SampledSimulator
 
 __all__ = ["SampledComparison", "compare_sampled", "segment_problem", "sampled_metrics", "SAMPLE_TIMES"]
@@ -48,7 +47,7 @@ def segment_problem(problem):
     until = problem.simulation.get("optimum_until")
     if until is None:
         raise ValueError("simulation.optimum_until: needed for the optimum of a sampled-data problem")
-    return load_problem(problem.source_data, {"horizon.tf": until})
+    return problem.with_overrides({"horizon.tf": until})
 
 
 def sampled_metrics(problem, traj, optimal_cost=None):
@@ -224,8 +223,8 @@ def compare_sampled(problem, laws=None, solver="default", progress=None, checks=
         t0 = time.perf_counter()
         traj = SampledSimulator(problem, law).run()
         errs = None
-        if law.observer is not None and law.name.startswith("st_observer"):
-            fn = observer_errors(problem, law).map(traj.t.size)
+        if law.observer is not None and law.observer.errors is not None:
+            fn = observer_errors(law).map(traj.t.size)
             errs = np.array(fn(traj.t.reshape(1, -1), traj.x.T, traj.xhat.T)).T
         results[law.name] = (law, traj, errs)
         times[f"{law.name}_s"] = time.perf_counter() - t0

@@ -30,7 +30,6 @@ import casadi as ca
 import numpy as np
 
 from .optimal import solve_optimal
-from .problem import load_problem
 
 __all__ = ["to_control", "closed_loop", "linearize"]
 
@@ -79,7 +78,7 @@ class _Plant:
         if key in self._built:
             return self._built[key]
         changed = {f"{self.table}.params.{k}": v for k, v in values.items()}  # rebuilt once per set
-        return self._functions(load_problem(self.problem.source_data, changed), key)
+        return self._functions(self.problem.with_overrides(changed), key)
 
     def _eval(self, t, q, v, params):
         problem, fn = self._get(params)

@@ -82,19 +82,25 @@ def atomic_write_text(path, text):
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def _plain(obj):
-    """JSON-ready copy: numpy scalars/arrays to Python, non-finite floats to ``None``."""
+def python_values(obj, json_ready=False):
+    """A copy with numpy scalars and arrays as Python numbers and lists; with ``json_ready``
+    also keys as strings and non-finite floats as ``None`` (JSON has neither)."""
     if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
+        return {(str(k) if json_ready else k): python_values(v, json_ready) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
+        return [python_values(v, json_ready) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _plain(obj.tolist())
+        return python_values(obj.tolist(), json_ready)
     if isinstance(obj, np.generic):
-        return _plain(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
+        return python_values(obj.item(), json_ready)
+    if json_ready and isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
+
+
+def _plain(obj):
+    """JSON-ready copy (:func:`python_values` with ``json_ready``)."""
+    return python_values(obj, json_ready=True)
 
 
 def atomic_write_json(path, obj):

@@ -51,10 +51,8 @@ class _QuietFd:
 def _try(key, value):
     """``None`` if Ipopt accepts ``key = value``, else the reason (one line)."""
     x = ca.SX.sym("x")
-    opts = {f"ipopt.{key}": value, "ipopt.sb": "yes", "ipopt.print_level": 0, "print_time": False,
-            "error_on_fail": False}
-    if key == "print_level":
-        opts["ipopt.print_level"] = value
+    opts = {"ipopt.sb": "yes", "ipopt.print_level": 0, "print_time": False, "error_on_fail": False,
+            f"ipopt.{key}": value}
     with _QuietFd() as quiet:
         try:
             solver = ca.nlpsol("option_check", "ipopt", {"x": x, "f": (x - 1) ** 2}, opts)

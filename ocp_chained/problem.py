@@ -23,6 +23,7 @@ import casadi as ca
 import numpy as np
 
 from . import expressions, signals, toml_writer
+from .io import python_values
 from .ipopt_options import check_ipopt_options
 from .models import get_model, model_factory, model_kinds
 from .models.uncertain import validate_uncertainty
@@ -101,9 +102,9 @@ def load_problem(name_or_path, overrides=None):
     """
     if overrides is not None and not isinstance(overrides, dict):
         raise ProblemError("overrides", f"expected a dict of dotted key -> value, got {type(overrides).__name__}")
-    overrides = _plain(overrides or {})
+    overrides = python_values(overrides or {})
     if isinstance(name_or_path, dict):
-        name_or_path = _plain(name_or_path)
+        name_or_path = python_values(name_or_path)
         _check_depth(name_or_path, "problem")
         data, default, source = copy.deepcopy(name_or_path), "problem", None
     else:
@@ -136,19 +137,6 @@ def load_problem(name_or_path, overrides=None):
     return Problem(data, name=name, source=source)
 
 
-def _plain(value):
-    """numpy scalars and arrays as Python numbers and lists (accepted wherever those are)."""
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
 MAX_INTERVALS = 100000
 """Most mesh intervals of any solve (``mesh.N``, ``mesh.grid``, refinement)."""
 MAX_STEPS = 1e8
@@ -161,7 +149,7 @@ MAX_DEPTH = 32
 """Deepest nesting of tables and lists in a problem (and in a ``--set`` value)."""
 
 
-def _check_depth(value, field, depth=0):
+def _check_depth(value, field):
     """Reject data nested deeper than :data:`MAX_DEPTH` (iteratively: no recursion limit)."""
     stack = [(value, 0)]
     while stack:
@@ -616,7 +604,6 @@ class Problem:
 
         # [uncertainty]: the parameter box a robust law may use (the truth stays in the plant)
         self.uncertainty = None
-        self.input_data = copy.deepcopy(data)  # as given: re-loadable with other true values
         if "uncertainty" in data:
             plant = self.physical if self.physical is not None else self.model
             self.uncertainty = validate_uncertainty(plant, data["uncertainty"])
@@ -630,7 +617,7 @@ class Problem:
                 raise ProblemError("output_reference", "expected a table")
             self.output_reference = signals.validate(data["output_reference"], self.model)
         self.simulation = self._simulation(data.get("simulation", {}))
-        self.source_data = copy.deepcopy(data)
+        self.source_data = copy.deepcopy(data)  # as given (overrides applied): see with_overrides
 
         self.dynamics = self._build_dynamics()
         self._build_cost()
@@ -918,6 +905,11 @@ class Problem:
     def to_json(self):
         """The resolved problem as indented JSON text (lists of scalars on one line)."""
         return _dumps(self.data, 0)
+
+    def with_overrides(self, overrides):
+        """This problem loaded again with dotted-key ``overrides`` (other true parameters, a
+        shorter horizon, ...): a new, validated :class:`Problem` of the same name and source."""
+        return Problem(apply_overrides(self.source_data, overrides), name=self.name, source=self.source)
 
     def to_toml(self):
         """The resolved problem as TOML text: a problem file that loads back to the same problem."""

@@ -18,7 +18,7 @@ import numpy as np
 from .analysis import convergence_rate
 from .laws import make_problem_law
 from .optimal import solve_optimal
-from .problem import Problem, ProblemError, apply_overrides
+from .problem import ProblemError
 from .simulate import Simulator
 
 __all__ = ["RobustnessGrid", "box_grid", "robustness"]
@@ -148,7 +148,7 @@ def robustness(problem, law, grid=None, tol=1e-3, n_points=2001, optimum=True, p
     prev = None
     for idx in itertools.product(*(range(s) for s in shape)):
         over = {f"{table}.params.{n}": float(values[k][i]) for k, (n, i) in enumerate(zip(names, idx))}
-        pk = Problem(apply_overrides(problem.input_data, over), name=problem.name, source=problem.source)
+        pk = problem.with_overrides(over)
         t0 = time.perf_counter()
         tr = Simulator(pk, fb).run(n_points=n_points)
         times["simulation_s"] += time.perf_counter() - t0

@@ -141,10 +141,9 @@ class SampledSimulator:
         z_next = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         du = ca.sum1(ca.fabs(u - acc[2:]))
         cand = ca.vertcat(z_next[:nx], xh_next, z_next[nx], acc[1] + du, u, ca.fmax(peak, ca.fabs(u)))
-        checked = ca.vertcat(cand, u)
         ok = 1
-        for i in range(checked.numel()):   # |v| < limit is false for NaN and inf
-            ok = ca.logic_and(ok, ca.fabs(checked[i]) < self.limit)
+        for i in range(cand.numel()):   # every state and u (in cand); |v| < limit is false for NaN, inf
+            ok = ca.logic_and(ok, ca.fabs(cand[i]) < self.limit)
         running = tdiv < 0
         advance = ca.logic_and(ok, running)
         s_next = ca.vertcat(ca.if_else(advance, cand, s[:-1]),
@@ -160,10 +159,10 @@ class SampledSimulator:
                 if self.jit else {})
         step = ca.Function("step", [s, t], [s_next, record], ["s", "t"], ["s_next", "record"], opts)
         self._step = step
-        self._blocks = self._block(self.every)
+
         n_out, rem = divmod(self.n_steps, self.every)
         self._n_out, self._rem = n_out, rem
-        self._run_blocks = self._blocks.mapaccum("blocks", n_out) if n_out else None
+        self._run_blocks = self._block(self.every).mapaccum("blocks", n_out) if n_out else None
         self._tail = self._block(rem) if rem else None
 
     def _block(self, n):

@@ -146,8 +146,11 @@ class Simulator:
             parts.append(p.running_cost(x, u, t))
             self._loops[mode] = ({"t": t, "x": s, "ode": ca.vertcat(*parts)},
                                  ca.Function("outputs", [t, s], [x, u], ["t", "s"], ["x", "u"]))
-        self._ode, self._outputs = self._loops.get(None, (None, None))
+        self._outputs = self._loops.get(None, (None, None))[1]
         self._integrators = {}
+        # CVODES settings of every integrator (a failure becomes a status, not warnings)
+        self._cvodes = {"reltol": self.rtol, "abstol": self.atol, "max_num_steps": 200000,
+                        "show_eval_warnings": False, "disable_internal_warnings": True}
         # events located by the integration: a hybrid mode's guard g <= 0 (the switch) and the
         # law's singular surface (the stop); (t, s) -> [guard, surface], 0 where absent
         guards = law.guards if isinstance(law, HybridLaw) else {}
@@ -168,10 +171,8 @@ class Simulator:
     def _integrator(self, grid, mode=None):
         key = (grid[0], grid[-1], grid.size, hash(grid.tobytes()), mode)
         if key not in self._integrators:
-            opts = {"reltol": self.rtol, "abstol": self.atol, "max_num_steps": 200000,
-                    "show_eval_warnings": False, "disable_internal_warnings": True}  # failures: a status
             self._integrators[key] = ca.integrator("closed_loop", "cvodes", self._loops[mode][0],
-                                                   grid[0], grid[1:], opts)
+                                                   grid[0], grid[1:], self._cvodes)
         return self._integrators[key]
 
     def _step(self, mode, ta, sa, tb):
@@ -181,10 +182,9 @@ class Simulator:
             dae = self._loops[mode][0]
             tau, par = ca.SX.sym("tau"), ca.SX.sym("p", 2)
             ode = par[1] * ca.substitute(dae["ode"], dae["t"], par[0] + tau * par[1])
-            opts = {"reltol": self.rtol, "abstol": self.atol, "max_num_steps": 200000,
-                    "show_eval_warnings": False, "disable_internal_warnings": True}  # failures: a status
             self._steps[mode] = ca.integrator("event_step", "cvodes",
-                                              {"t": tau, "x": dae["x"], "p": par, "ode": ode}, 0.0, 1.0, opts)
+                                              {"t": tau, "x": dae["x"], "p": par, "ode": ode}, 0.0, 1.0,
+                                              self._cvodes)
         try:
             return np.array(self._steps[mode](x0=sa, p=[ta, tb - ta])["xf"]).ravel()
         except RuntimeError:
@@ -193,7 +193,8 @@ class Simulator:
     def _event(self, mode, guarded, t, S):
         """Per row of ``S`` at times ``t``: ``"guard"`` (``g <= 0``), ``"singular"`` (the
         surface crossed from the initial side) or ``None``."""
-        E = np.array(self._events[mode].map(t.size)(t.reshape(1, -1), S.T))
+        fn = self._events[mode] if t.size == 1 else self._events[mode].map(t.size)
+        E = np.array(fn(t.reshape(1, -1), S.T))
         out = np.full(t.size, None, dtype=object)
         if self.law.singular is not None:
             out[~(E[1] * self._side > 0)] = "singular"
@@ -292,12 +293,11 @@ class Simulator:
         """Output times ``(last reached, first not reached)`` of a failed integration on ``seg``
         (bisection over the output grid; the law diverged or met a singular surface there)."""
         lo, hi = 0, seg.size - 1
-        while hi - lo > 1:
+        while hi - lo > 1:  # the mode's one time-scaled integrator: nothing is built per step
             mid = (lo + hi) // 2
-            try:
-                self._integrator(np.array([seg[0], seg[mid]]), mode)(x0=state)
+            if self._step(mode, seg[0], state, seg[mid]) is not None:
                 lo = mid
-            except RuntimeError:
+            else:
                 hi = mid
         return float(seg[lo]), float(seg[hi])
 

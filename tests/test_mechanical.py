@@ -58,9 +58,11 @@ def test_lagrange_dynamics_pendulum():
 
 def test_constants_and_derived_msd_coefficients():
     # check 2
-    assert 7 / (5 * 9.8) == pytest.approx(0.142857, abs=5e-7)
-    assert 1 / 312.72 == pytest.approx(3.1978e-3, abs=1e-7)
-    assert 1 / 3.69 == pytest.approx(0.2710, abs=5e-5)
+    # the printed constants as the models hold them (1/g2 of the ball and beam; 1/g2, 1/g1 of (60))
+    printed = get_model("mass_spring_damper", printed=1).plant
+    assert 1 / get_model("ball_beam").plant.g2 == pytest.approx(0.142857, abs=5e-7)
+    assert 1 / printed.g2 == pytest.approx(3.1978e-3, abs=1e-7)
+    assert 1 / float(printed.g1(np.zeros(4))) == pytest.approx(0.2710, abs=5e-5)
     A = _jacobian_at_zero(get_model("mass_spring_damper", printed=0))
     # printed digits: each within half a unit of its last digit
     for got, want, tol in zip(np.r_[A[1], A[3, :2]], [-492.60, -15.234, 246.30, 1.5455, 316.08, 1.9833],

@@ -118,7 +118,8 @@ def test_references_are_c2_with_exact_derivatives():
     for tk in (1.0, 5.0, 11.0, 15.0):
         lo, hi = ref.values([tk - 1e-9, tk + 1e-9])
         assert np.abs(hi - lo).max() < 1e-7
-    assert Y[t == 8.0, 0] == pytest.approx(0.1) and Y[t == 13.0, 0] == pytest.approx(0.0, abs=1e-15)
+    level = ref.values([8.0, 13.0])[:, 0]  # on the plateaus: the levels themselves
+    assert level[0] == pytest.approx(0.1) and level[1] == pytest.approx(0.0, abs=1e-15)
     sine = oc.load_problem("ballbeam_tracking").output_reference
     v = sine.values([0.5, 3.0, 20.0])
     assert v[0, 0] == 0.0 and v[1, 0] == pytest.approx(0.1 * np.sin(1.0)) and v[2, 1] == pytest.approx(0.05 * np.cos(9.5))

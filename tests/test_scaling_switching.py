@@ -446,7 +446,7 @@ def random_plant_problem(base, rng):
         v /= np.linalg.norm(v)
         dot = " + ".join(f"({c:.6f})*x{j + 1}" for j, c in enumerate(v))
         phi.append(f"{rng.uniform(-1, 1) * 0.999999:.6f}*({a} + {b}*abs(u0))*({dot})")
-    return oc.load_problem(base.input_data | {"model": {"kind": "uncertain_chained",
+    return oc.load_problem(base.source_data | {"model": {"kind": "uncertain_chained",
                                                         "params": {"n": n, "d": d, "phi": phi}}})
 
 

@@ -36,7 +36,7 @@ def test_outer_loop_algebra_with_exact_estimates(name):
     (k1, k2), plant = law.params["k"], p.model.plant
     t, x = ca.SX.sym("t"), ca.SX.sym("x", 4)
     xh, q, y = _exact_xhat(p, law, t, x)
-    x_re = observer_errors(p, law)(t, x, xh)[3]
+    x_re = observer_errors(law)(t, x, xh)[3]
     e2dot = p.dynamics(t, x, 0, ca.SX(0, 1))[3]
     # (13): e2' = -k1 e1 - k2 e2 + g2 (h(x1) - h(x_re))
     gap = ca.Function("gap", [t, x], [e2dot - (-k1 * x[2] - k2 * x[3] + plant.g2 * (plant.h(x[0]) - plant.h(x_re)))])
@@ -52,7 +52,7 @@ def test_msd_r2_error_dynamics_63():
     assert law.params["k"] == [10.0, 10.0]
     t, x, eps1 = ca.SX.sym("t"), ca.SX.sym("x", 4), ca.SX.sym("eps1")
     xh, _, _ = _exact_xhat(p, law, t, x)
-    x_re = observer_errors(p, law)(t, x, xh)[3]
+    x_re = observer_errors(law)(t, x, xh)[3]
     xx = ca.vertcat(x_re + eps1, x[1], x[2], x[3])
     e2dot = p.dynamics(t, xx, 0, ca.SX(0, 1))[3]
     coef = ca.Function("c", [t, x, eps1], [ca.jacobian(e2dot, ca.vertcat(x[2], x[3], eps1)), e2dot])
@@ -68,7 +68,7 @@ def test_inner_loop_algebra_and_lyapunov(name):
     law = make_law("st_observer", p)
     a1, a2, a3 = law.params["alpha"]
     plant = p.model.plant
-    errs = observer_errors(p, law)
+    errs = observer_errors(law)
     for _ in range(20):
         t = RNG.uniform(0, 41)
         x = RNG.uniform(-1, 1, 4) * [0.3, 0.5, 0.005, 0.02]

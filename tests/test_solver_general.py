@@ -189,11 +189,13 @@ def test_time_varying_u_ref_and_lagrange_and_mayer_match_the_quadratic_form():
     assert not same.is_classic and sol.indirect is None
     assert sol.cost == pytest.approx(ref.cost, rel=1e-10)
     np.testing.assert_allclose(sol.lam_mesh, ref.lam_mesh, atol=1e-8)  # terminal costate from the Mayer term
-    # u_ref(t) as an expression: J = 1/2 ∫ R (u - u_ref)^2 with free dynamics equals the
-    # quadratic form in the feedback part for the shifted input
+    # u_ref(t) as an expression: with u = u_ref(t) + v the problem is the LQR in v of the
+    # dynamics w' = v + 0.3 sin(t), posed independently here; the two NLPs map point by point
     tracked = oc.solve_optimal(oc.load_problem(LQR, {"cost.u_ref": ["0.3*sin(t)"]}))
-    assert tracked.status == "optimal" and tracked.cost < ref.cost + 1.0
-    assert not tracked.pmp["autonomous"]
+    shifted = oc.solve_optimal(oc.load_problem(LQR, {"model.dynamics": ["w", "a + 0.3*sin(t)"]}))
+    assert tracked.status == shifted.status == "optimal" and not tracked.pmp["autonomous"]
+    assert tracked.cost == pytest.approx(shifted.cost, rel=1e-9)
+    np.testing.assert_allclose(tracked.u[1:, 0] - 0.3 * np.sin(tracked.t[1:]), shifted.u[1:, 0], atol=1e-7)
 
 
 def test_terminal_constraint_equals_fixed_component():

@@ -31,12 +31,16 @@ class Observer:
         the output, the rest from ``xhat``).
     gain : casadi.Function or None
         ``t -> L(t)``, the output-injection gain, where the observer has one.
+    errors : casadi.Function or None
+        ``(t, x, xhat) -> errors``: the estimation errors the observer's design drives to
+        zero, where the law declares them (shown by the comparison and the report).
     """
 
     f: ca.Function
     x0: np.ndarray
     estimate: ca.Function
     gain: ca.Function | None = None
+    errors: ca.Function | None = None
 
 
 @dataclass(frozen=True)

@@ -142,18 +142,19 @@ def st_observer(problem, k=None, alpha=None, gains=None, reading="R1", xre="z2")
     FeedbackLaw
         With an :class:`Observer` of 8 states (all 0 initially except ``e1^(0) = e1(0)``).
     """
-    law, _ = _st_observer("st_observer", problem, k, alpha, gains, reading, xre)
-    return law
+    return _st_observer("st_observer", problem, k, alpha, gains, reading, xre)
 
 
-def observer_errors(problem, law):
+def observer_errors(law):
     """Observer errors of an :func:`st_observer` law: a Function ``(t, x, xhat) -> errors``.
 
     ``errors = (e2 - e2^, z2* - z2, eps1 - eps1^, x_re)`` with ``z2* = f2`` (R1) or
-    ``f2 - K(x3, x4)`` (R2), what ``z2`` converges to (35); rebuilt from ``law.params``.
+    ``f2 - K(x3, x4)`` (R2), what ``z2`` converges to (35): the observer's ``errors``, built
+    with the law.
     """
-    p = law.params
-    return _st_observer(law.name, problem, p["k"], p["alpha"], p["gains"], p["reading"], p["xre"])[1]
+    if law.observer is None or law.observer.errors is None:
+        raise ValueError(f"law {law.name}: declares no observer errors")
+    return law.observer.errors
 
 
 def _st_observer(name, problem, k, alpha, gains, reading, xre):
@@ -194,7 +195,7 @@ def _st_observer(name, problem, k, alpha, gains, reading, xre):
     params = {"k": [k1, k2], "alpha": [a1, a2, a3], "gains": list(c), "reading": reading, "xre": xre}
     title = "super-twisting observers" + (" R2" if reading == "R2" else "") + \
         (", x_re without z2" if xre == "none" else "")
-    return FeedbackLaw(name, title, fn, params, Observer(f_obs, x0, estimate)), errors
+    return FeedbackLaw(name, title, fn, params, Observer(f_obs, x0, estimate, errors=errors))
 
 
 @register_law("st_state_feedback",
@@ -294,8 +295,7 @@ def st_observer_no_z2(problem, k=None, alpha=None, gains=None, reading="R1"):
     discontinuous ``z2'`` (the theoretical gap of the inner observer's bound on
     ``x_re'''``); for the ball and beam this survives fast references and coarse steps.
     """
-    law, _ = _st_observer("st_observer_no_z2", problem, k, alpha, gains, reading, "none")
-    return law
+    return _st_observer("st_observer_no_z2", problem, k, alpha, gains, reading, "none")
 
 
 def _has_known_part(problem):
@@ -312,5 +312,4 @@ def _has_known_part(problem):
               _has_known_part)
 def st_observer_r2(problem, k=None, alpha=None, gains=None, xre="z2"):
     """:func:`st_observer` with ``reading = "R2"`` (default outer gains ``c1 = c2 = 10`` of (63))."""
-    law, _ = _st_observer("st_observer_r2", problem, k, alpha, gains, "R2", xre)
-    return law
+    return _st_observer("st_observer_r2", problem, k, alpha, gains, "R2", xre)

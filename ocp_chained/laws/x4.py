@@ -32,6 +32,7 @@ Laws that divide by ``z1`` (``Y2``, ``1 / (z1 w)``) declare the singular surface
 """
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 
@@ -131,13 +132,19 @@ def quasi_continuous_rates(zs, k, gamma, normalised=True):
 def chained_trajectory(vehicle, q, q_d):
     """Chained coordinates along a trajectory: ``(z, s, w)`` of ``e = q - q_d`` (``q``: ``(K, 6)``),
     ``z`` ``(K, 6)`` in the paper's order, the manifolds ``s`` ``(K, 2)`` and ``w`` ``(K,)``."""
+    fn = _chained_function(vehicle).map(int(np.shape(q)[0]))
+    Z, Sv, W = fn((np.asarray(q) - np.asarray(q_d)).T)
+    return np.array(Z).T, np.array(Sv).T, np.array(W).ravel()
+
+
+@functools.lru_cache(maxsize=None)
+def _chained_function(vehicle):
+    """``e -> (z, s, w)`` of one vehicle (built once per vehicle: the model and its transform)."""
     e = ca.SX.sym("e", 6)
     xc = get_model(vehicle).transform.state(e)
     zs = ca.vertcat(*[xc[j] for j in CHAINED_ORDER])
     sv, w = manifolds(zs)
-    fn = ca.Function("chained_trajectory", [e], [zs, sv, w]).map(int(np.shape(q)[0]))
-    Z, Sv, W = fn((np.asarray(q) - np.asarray(q_d)).T)
-    return np.array(Z).T, np.array(Sv).T, np.array(W).ravel()
+    return ca.Function("chained_trajectory", [e], [zs, sv, w])
 
 
 def uses_manifolds(law):

@@ -32,13 +32,12 @@ Dynamics (eqs. 54-61)
 from __future__ import annotations
 
 import math
-import numbers
 
 import casadi as ca
 import numpy as np
 
 from . import register
-from .base import Transform, build_model
+from .base import Transform, build_model, real_param
 
 __all__ = ["rotation", "kinematic_matrix", "chained_coordinates", "chained_input_matrix",
            "full_model", "degenerate_model", "auv_constants", "rotor_map", "chart_violation",
@@ -53,19 +52,6 @@ VEHICLES = {"x4_flyer": ("x4_flyer", (3, 4)), "x4_auv": ("x4_auv", (4, 5)),
             "x4_flyer_dynamic": ("x4_flyer", (3, 4)), "x4_auv_dynamic": ("x4_auv", (4, 5))}
 _ANGLE = ("x", "y", "z", "phi", "theta", "psi")
 _CHART_MARGIN = 1e-6  # |angle| >= pi/2 - margin: on (numerically at) the singular set
-
-
-def _positive(name, value):
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) \
-            or not math.isfinite(float(value)) or float(value) <= 0.0:
-        raise ValueError(f"model.params.{name}: expected a positive finite real number, got {value!r}")
-    return float(value)
-
-
-def _real(name, value):
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)):
-        raise ValueError(f"model.params.{name}: expected a finite real number, got {value!r}")
-    return float(value)
 
 
 def rotation(phi, theta, psi):
@@ -125,13 +111,13 @@ def chart_violation(kind, q):
     """``None`` on the chart of ``kind``'s chained-form transform, else a message naming the
     angles at fault and the chart (the transform's ``chart`` margin, :class:`Transform`)."""
     q = np.asarray(q, dtype=float).ravel()
-    tr = get_transform(kind)
-    if float(tr.chart(q)) > _CHART_MARGIN:
-        return None
     i, j = VEHICLES[kind][1]
-    bad = [k for k in (i, j) if not abs(q[k]) < math.pi / 2 - _CHART_MARGIN]
+    bad = [k for k in (i, j) if not abs(q[k]) < math.pi / 2 - _CHART_MARGIN]  # the chart's margin, in numpy
+    if not bad:
+        return None
     names = " and ".join(f"{_ANGLE[k]} = {q[k]:.6g}" for k in bad)
-    return f"{names} lies on the singular set of the {_vehicle(kind)} chained-form chart {tr.chart_text}"
+    return (f"{names} lies on the singular set of the {_vehicle(kind)} chained-form chart "
+            f"|{_ANGLE[i]}|, |{_ANGLE[j]}| < pi/2")
 
 
 def get_transform(kind):
@@ -220,7 +206,7 @@ def auv_constants(rho=1023.0, radius=0.1):
         ``m0 = rho 4/3 pi r^3`` (dry mass), ``added_mass = 2/3 rho pi r^3`` (half the
         displaced mass, per axis), ``m = m0 + added_mass`` and ``inertia = 2/5 m0 r^2``.
     """
-    rho, r = _positive("rho", rho), _positive("radius", radius)
+    rho, r = real_param("rho", rho), real_param("radius", radius)
     m0 = rho * 4.0 / 3.0 * math.pi * r ** 3
     added = 2.0 / 3.0 * rho * math.pi * r ** 3
     return {"m0": m0, "added_mass": added, "m": m0 + added, "inertia": 0.4 * m0 * r ** 2}
@@ -346,8 +332,8 @@ def x4_flyer_dynamic(m=0.468, g=G0, l=0.225, Ix=4.9e-3, Iy=4.9e-3, Iz=8.8e-3, Jr
         ``(T, f_phi, f_theta, tau_psi)``: thrust along ``-z_b`` (up), roll and pitch forces
         at the arm, yaw torque. Hover needs ``T = m g``.
     """
-    p = {k: _positive(k, v) for k, v in dict(m=m, g=g, l=l, Ix=Ix, Iy=Iy, Iz=Iz, Jr=Jr, b=b, d=d).items()}
-    p["omega_r"] = _real("omega_r", omega_r)
+    p = {k: real_param(k, v) for k, v in dict(m=m, g=g, l=l, Ix=Ix, Iy=Iy, Iz=Iz, Jr=Jr, b=b, d=d).items()}
+    p["omega_r"] = real_param("omega_r", omega_r, allow_negative=True)
     return _dynamic_model("x4_flyer_dynamic", "x4_flyer", p, ("w_b", "phi_dot", "theta_dot", "psi_dot"),
                           ("T", "f_phi", "f_theta", "tau_psi"))
 
@@ -380,6 +366,6 @@ def x4_auv_dynamic(rho=1023.0, radius=0.1, l=0.1, inertia=1.714e-2):
         linearisation makes the closed loop independent of it). ``G = 0``.
     """
     auv_constants(rho, radius)  # validates rho and radius
-    p = {"rho": float(rho), "radius": float(radius), "l": _positive("l", l), "inertia": _positive("inertia", inertia)}
+    p = {"rho": float(rho), "radius": float(radius), "l": real_param("l", l), "inertia": real_param("inertia", inertia)}
     return _dynamic_model("x4_auv_dynamic", "x4_auv", p, ("u_b", "phi_dot", "theta_dot", "psi_dot"),
                           ("T", "tau_phi", "f_theta", "f_psi"))

@@ -6,6 +6,9 @@ form carry a :class:`Transform` to it.
 """
 from __future__ import annotations
 
+import math
+import numbers
+
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -153,3 +156,14 @@ def conventional_error_functions(model: Model):
 def conventional_error_system(model: Model) -> ca.Function:
     """The conventional error system of ``model`` (see :func:`conventional_error_functions`)."""
     return conventional_error_functions(model)[0]
+
+
+def real_param(name, value, allow_zero=False, allow_negative=False):
+    """``value`` as a float after checking it is a finite real (positive unless allowed)."""
+    ok = not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(float(value))
+    if ok and not allow_negative:
+        ok = float(value) >= 0.0 if allow_zero else float(value) > 0.0
+    if not ok:
+        form = "a finite" if allow_negative else ("a non-negative finite" if allow_zero else "a positive finite")
+        raise ValueError(f"model.params.{name}: expected {form} real number, got {value!r}")
+    return float(value)

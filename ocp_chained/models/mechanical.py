@@ -18,15 +18,13 @@ dynamics by differentiation (``g1 = d x2'/du``, ``f1 = x2'|_{u=0}``) and subtrac
 """
 from __future__ import annotations
 
-import math
-import numbers
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from . import register
-from .base import Model, build_model
+from .base import Model, build_model, real_param
 
 __all__ = ["PlantClass", "MechanicalModel", "ball_beam", "mass_spring_damper", "lagrange_dynamics",
            "MSD_PRINTED"]
@@ -39,17 +37,6 @@ STATES = ("x1", "x2", "x3", "x4")
 #                      x4' = a41 x1 + a42 x2 + a43 x3 + a44 x4.
 MSD_PRINTED = {"a21": -491.74, "a22": -15.23, "a23": 245.87, "a24": 1.55, "b": 3.69,
                "a41": 312.72, "a42": 1.97, "a43": -312.72, "a44": -1.97}
-
-
-def _param(name, value, allow_zero=False, allow_negative=False):
-    """``value`` as a float after checking it is a finite real (positive unless allowed)."""
-    ok = not isinstance(value, bool) and isinstance(value, numbers.Real) and math.isfinite(float(value))
-    if ok and not allow_negative:
-        ok = float(value) >= 0.0 if allow_zero else float(value) > 0.0
-    if not ok:
-        form = "a finite" if allow_negative else ("a non-negative finite" if allow_zero else "a positive finite")
-        raise ValueError(f"model.params.{name}: expected {form} real number, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -185,8 +172,8 @@ def ball_beam(J=0.032, m=0.06, g=9.8, delta1=0.0, delta2=0.0):
         ``g1 = 1/(J + m x3^2)``, ``f2 = 5/7 (x3 x2^2 - delta2 x4)``, ``g2 = 5 g/7``,
         ``h = sin``.
     """
-    J, m, g = _param("J", J), _param("m", m), _param("g", g)
-    d1, d2 = _param("delta1", delta1, allow_zero=True), _param("delta2", delta2, allow_zero=True)
+    J, m, g = real_param("J", J), real_param("m", m), real_param("g", g)
+    d1, d2 = real_param("delta1", delta1, allow_zero=True), real_param("delta2", delta2, allow_zero=True)
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", 4)
     u = ca.SX.sym("u", 1)
@@ -228,10 +215,10 @@ def mass_spring_damper(printed=1, a23=MSD_PRINTED["a23"], k1=189.65, k2=189.65, 
     if isinstance(printed, bool) or printed not in (0, 1):
         raise ValueError(f"model.params.printed: expected 1 (the printed form (60)) or 0 (from (59)), "
                          f"got {printed!r}")
-    phys = {n: _param(n, v) for n, v in (("k1", k1), ("k2", k2), ("d1", d1), ("d2", d2),
+    phys = {n: real_param(n, v) for n, v in (("k1", k1), ("k2", k2), ("d1", d1), ("d2", d2),
                                          ("m1", m1), ("m2", m2), ("km", km))}
     if printed:
-        c = dict(MSD_PRINTED, a23=_param("a23", a23, allow_negative=True))
+        c = dict(MSD_PRINTED, a23=real_param("a23", a23, allow_negative=True))
     else:
         k1, k2, d1, d2, m1, m2, km = (phys[n] for n in ("k1", "k2", "d1", "d2", "m1", "m2", "km"))
         c = {"a21": -(k1 + k2) / m1, "a22": -(d1 + d2) / m1, "a23": k2 / m1, "a24": d2 / m1,

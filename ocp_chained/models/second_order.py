@@ -17,13 +17,12 @@ Equation numbers are the paper's.
 from __future__ import annotations
 
 import math
-import numbers
 
 import casadi as ca
 import numpy as np
 
 from . import register
-from .base import Transform, build_model
+from .base import Transform, build_model, real_param
 
 __all__ = ["second_order_chained", "ppr", "ppr_lbar", "check_configuration", "ppr_reference",
            "ppr_mechanical_reference"]
@@ -31,17 +30,6 @@ __all__ = ["second_order_chained", "ppr", "ppr_lbar", "check_configuration", "pp
 _CHART_MARGIN = 1e-9
 
 SECOND_ORDER_STATES = ("x11", "x12", "x21", "x22", "x31", "x32")
-
-
-def _param(name, value, allow_zero=False):
-    """Return ``value`` as a float after checking it is a positive (or >= 0) finite real."""
-    ok = not isinstance(value, bool) and isinstance(value, numbers.Real) \
-        and math.isfinite(float(value)) \
-        and (float(value) >= 0.0 if allow_zero else float(value) > 0.0)
-    if not ok:
-        form = "a non-negative" if allow_zero else "a positive"
-        raise ValueError(f"model.params.{name}: expected {form} finite real number, got {value!r}")
-    return float(value)
 
 
 def _second_order_rhs(x, u):
@@ -75,8 +63,8 @@ def ppr_lbar(m1=1.0, m2=1.0, m3=1.0, I3=1.0 / 12.0, l=0.5):  # noqa: E741
     Accepts the full :func:`ppr` parameter set so that ``ppr_lbar(**model.params)`` works;
     only ``m3``, ``I3`` and ``l`` matter. The defaults give ``lbar = 2/3``.
     """
-    _param("m1", m1), _param("m2", m2)
-    m3, I3, l = _param("m3", m3), _param("I3", I3, allow_zero=True), _param("l", l)  # noqa: E741
+    real_param("m1", m1), real_param("m2", m2)
+    m3, I3, l = real_param("m3", m3), real_param("I3", I3, allow_zero=True), real_param("l", l)  # noqa: E741
     return (I3 + m3 * l * l) / (m3 * l)
 
 
@@ -150,8 +138,8 @@ def ppr(m1=1.0, m2=1.0, m3=1.0, I3=1.0 / 12.0, l=0.5):  # noqa: E741
     numeric callers should guard with :func:`check_configuration`. The model's ``params``
     hold the five given values; ``lbar`` is :func:`ppr_lbar` ``(**params)``.
     """
-    m1, m2, m3 = _param("m1", m1), _param("m2", m2), _param("m3", m3)
-    I3, l = _param("I3", I3, allow_zero=True), _param("l", l)  # noqa: E741
+    m1, m2, m3 = real_param("m1", m1), real_param("m2", m2), real_param("m3", m3)
+    I3, l = real_param("I3", I3, allow_zero=True), real_param("l", l)  # noqa: E741
     mx, my = m1 + m2 + m3, m2 + m3
     I = I3 + m3 * l * l  # noqa: E741
     c3 = m3 * l
@@ -268,7 +256,7 @@ def ppr_mechanical_reference(t, r1=1.0, r2=1.0, a=1.0, x1d0=0.0, x3d0=0.0, lbar=
         ``theta_d = atan(r2 cos at)``, ``r_xd = x1d - lbar (cos theta_d - 1)``,
         ``r_yd = x3d - lbar sin theta_d`` and their time derivatives.
     """
-    lbar = _param("lbar", lbar)
+    lbar = real_param("lbar", lbar)
     xd, _ = ppr_reference(t, r1, r2, a, x1d0, x3d0)
     x1, x1d, x2, x2d, x3, x3d = np.moveaxis(xd, -1, 0)
     th = np.arctan(x2)

@@ -29,23 +29,13 @@ Unicycle with unknown parameters
 from __future__ import annotations
 
 import math
-import numbers
 
 import casadi as ca
 
 from . import register
-from .base import Transform, build_model
+from .base import Transform, build_model, real_param
 
 __all__ = ["car_like", "unicycle", "unicycle_chained", "unicycle_xi_transform"]
-
-
-def _positive(name, value):
-    """Return ``value`` as a float after checking it is a positive finite real number."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) \
-            or not math.isfinite(float(value)) or float(value) <= 0.0:
-        raise ValueError(
-            f"model.params.{name}: expected a positive finite real number, got {value!r}")
-    return float(value)
 
 
 def _transform(target, xp, xc, xc_sym, xp_of_xc, w, u_of_w, u, w_of_u, margin=None, chart_text=""):
@@ -99,8 +89,8 @@ def car_like(rho_c=1.0, l_c=1.0):
     -----
     Valid only on the chart ``theta_c, phi_c in (-pi/2, pi/2)``.
     """
-    rho = _positive("rho_c", rho_c)
-    lc = _positive("l_c", l_c)
+    rho = real_param("rho_c", rho_c)
+    lc = real_param("l_c", l_c)
 
     t = ca.SX.sym("t")
     xp = ca.SX.sym("x", 4)
@@ -168,8 +158,8 @@ def unicycle(p1=1.0, p2=1.0):
     (:func:`unicycle_chained`, map :func:`unicycle_xi_transform`), for which the
     controller of [Xi 2003] Sec. IV is designed.
     """
-    a = _positive("p1", p1)
-    b = _positive("p2", p2)
+    a = real_param("p1", p1)
+    b = real_param("p2", p2)
     t = ca.SX.sym("t")
     xp = ca.SX.sym("x", 3)
     w = ca.SX.sym("w", 2)
@@ -201,7 +191,7 @@ def unicycle_xi_transform(p1=1.0, p2=1.0):
     Same coordinates as ``unicycle(p1, p2).transform``; inputs ``(u0, u) = (omega, v)``
     unchanged, which leaves the skew term ``-p2 x1 u0`` in the model ([Xi 2003] eq. 21).
     """
-    _positive("p1", p1), _positive("p2", p2)
+    real_param("p1", p1), real_param("p2", p2)
     xp = ca.SX.sym("x", 3)
     w = ca.SX.sym("w", 2)
     u = ca.SX.sym("u", 2)
@@ -232,8 +222,8 @@ def unicycle_chained(p1=1.0, p2=1.0):
     ValueError
         If ``p1`` or ``p2`` is not a positive finite number.
     """
-    a = _positive("p1", p1)
-    b = _positive("p2", p2)
+    a = real_param("p1", p1)
+    b = real_param("p2", p2)
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", 3)
     u = ca.SX.sym("u", 2)

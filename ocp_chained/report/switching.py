@@ -21,7 +21,6 @@ import math
 import numpy as np
 
 from ..laws import HybridLaw
-from ..problem import Problem, apply_overrides
 from ..robustness import box_grid, robustness
 from ..simulate import Simulator
 from .figures import OPT_STYLE, Figure, _colors, _finish, _png, _subplots
@@ -62,7 +61,7 @@ def robustness_for_report(comp, points=11):
 def _with(problem, params):
     table = "physical" if problem.physical is not None else "model"
     over = {f"{table}.params.{k}": float(v) for k, v in params.items()}
-    return Problem(apply_overrides(problem.input_data, over), name=problem.name, source=problem.source)
+    return problem.with_overrides(over)
 
 
 def _label(params):
