@@ -162,14 +162,11 @@ class _Kinematic:
 
     def __init__(self, vehicle, name, params):
         self.vehicle, self.name = vehicle, name
-        self.model = get_model(vehicle)
-        tr = self.model.transform
+        tr = get_model(vehicle).transform
         self.e = ca.SX.sym("e", 6)
         xc = tr.state(self.e)
         zs = ca.vertcat(*[xc[j] for j in CHAINED_ORDER])  # the paper's order z1..z6
-        self.z = zs
         s, w = manifolds(zs)
-        self.s, self.w = s, w
 
         def from_v(v):
             return tr.input_inv(self.e, v)
