@@ -11,28 +11,61 @@ The public API:
 - :func:`to_control`, :func:`closed_loop`, :func:`linearize`: python-control systems
   (``FeedbackLaw.to_control`` for a law); :meth:`Comparison.from_json` -> :class:`SavedComparison`.
 - :func:`robustness`: a robust law over the ``[uncertainty]`` box, each true plant against its own optimum.
+- :func:`sweep` -> :class:`Sweep`: one problem over a grid of initial states, parameters or horizons.
 """
+import importlib
+import sys
+import types
 from importlib.metadata import PackageNotFoundError, version
-
-from . import laws
-from .compare import Comparison, compare
-from .gramians import ucc_report
-from .interop import closed_loop, linearize, to_control
-from .notebook import SavedComparison
-from .optimal import OptimalSolution, solve_optimal
-from .problem import Problem, ProblemError, load_problem
-from .report import report
-from .robustness import robustness
-from .resources import builtin_names
-from .riccati import solve_riccati
-from .simulate import Trajectory, simulate
 
 try:
     __version__ = version("ocp_chained")
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.1.0"
 
+_EXPORTS = {
+    "Problem": "problem", "ProblemError": "problem", "load_problem": "problem",
+    "builtin_names": "resources", "solve_optimal": "optimal", "OptimalSolution": "optimal",
+    "solve_riccati": "riccati", "ucc_report": "gramians", "simulate": "simulate",
+    "Trajectory": "simulate", "compare": "compare", "Comparison": "compare",
+    "SavedComparison": "notebook", "report": "report", "robustness": "robustness",
+    "to_control": "interop", "closed_loop": "interop", "linearize": "interop",
+    "sweep": "sweep", "Sweep": "sweep",
+}
+"""Public name -> the module that defines it, imported on first use (so that importing
+the package, e.g. for the command line's ``list``, loads neither SciPy nor matplotlib)."""
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    elif name == "laws":
+        value = importlib.import_module(".laws", __name__)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS) | {"laws"})
+
+
+class _Package(types.ModuleType):
+    """The package: importing a submodule that shares its name with the function it defines
+    (``compare``, ``report``, ``robustness``, ``simulate``) keeps the function as the
+    package's attribute, as eager ``from .compare import compare`` did."""
+
+    def __setattr__(self, name, value):
+        if isinstance(value, types.ModuleType) and _EXPORTS.get(name) == name:
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
+
+
 __all__ = ["Problem", "ProblemError", "load_problem", "builtin_names", "solve_optimal",
            "OptimalSolution", "solve_riccati", "ucc_report", "laws", "simulate", "Trajectory",
            "compare", "Comparison", "SavedComparison", "report", "robustness",
-           "to_control", "closed_loop", "linearize", "__version__"]
+           "to_control", "closed_loop", "linearize", "sweep", "Sweep", "__version__"]

@@ -19,11 +19,11 @@ from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import cumulative_trapezoid, trapezoid
 
-from .gramians import gramian, nominal_system
+from .gramians import gramian
+from .ltv import nominal_system
 
-__all__ = ["LawMetrics", "residue_function", "residue", "law_metrics", "convergence_rate",
+__all__ = ["LawMetrics", "Residue", "residue_function", "residue", "law_metrics", "convergence_rate",
            "linearisation_controllable",
            "running_cost_history", "cost_split", "gap_time", "segment_metrics", "window_error",
            "chattering", "settling_times"]
@@ -79,29 +79,61 @@ def residue(problem, law, traj, riccati):
         With vectorised ``P(t)`` and ``Pdot(t)`` (``(K, n, n)``), e.g. from
         :func:`ocp_chained.riccati.solve_riccati`.
     """
-    K = traj.t.size
-    P = np.asarray(riccati.P(traj.t)).reshape(K, problem.nx, problem.nx)
-    Pd = np.asarray(riccati.Pdot(traj.t)).reshape(K, problem.nx, problem.nx)
-    modes = getattr(law, "modes", None)
-    if not modes or not traj.modes:
-        fn = residue_function(problem, law).map(K)
-        # a mapped matrix input is the horizontal concatenation [P(t_1), ..., P(t_K)]
-        Pm, Pdm = np.hstack(list(P)), np.hstack(list(Pd))
-        E = fn(traj.t.reshape(1, -1), traj.x.T, traj.xhat.T, traj.xd.T, Pm, Pdm)
-        return np.array(E).T
-    # a hybrid law: each grid point with the mode active there (a switch applies from t_s on)
-    starts = np.array((traj.t[0],) + tuple(traj.switch_times))
-    active = np.searchsorted(starts, traj.t, side="right") - 1
-    E = np.empty((K, problem.nx))
-    for k, mode in enumerate(traj.modes):
-        sel = active == k
-        m = int(sel.sum())
-        if not m:
-            continue
-        fn = residue_function(problem, replace(law, fn=modes[mode])).map(m)
-        E[sel] = np.array(fn(traj.t[sel].reshape(1, -1), traj.x[sel].T, traj.xhat[sel].T,
-                             traj.xd[sel].T, np.hstack(list(P[sel])), np.hstack(list(Pd[sel])))).T
-    return E
+    return Residue(problem, law)(traj, riccati)
+
+
+class Residue:
+    """The residue of one law on one problem, its CasADi Functions built once and reused for
+    every trajectory (a sweep's points): ``Residue(problem, law)(traj, riccati)`` equals
+    :func:`residue`.
+
+    Mapped Functions and the ``P(t)``, ``P'(t)`` samples are kept for the last few output
+    grids (most trajectories of a problem share one).
+    """
+
+    GRIDS = 4
+
+    def __init__(self, problem, law):
+        self.problem, self.law = problem, law
+        modes = getattr(law, "modes", None) or {}
+        self._functions = {None: residue_function(problem, law)}
+        self._functions.update({mode: residue_function(problem, replace(law, fn=fn)) for mode, fn in modes.items()})
+        self._grids = {}
+
+    def _sampled(self, t, riccati):
+        key = (id(riccati), t.tobytes())
+        if key not in self._grids:
+            if len(self._grids) >= self.GRIDS:
+                self._grids.pop(next(iter(self._grids)))
+            K, n = t.size, self.problem.nx
+            P = np.asarray(riccati.P(t)).reshape(K, n, n)
+            Pd = np.asarray(riccati.Pdot(t)).reshape(K, n, n)
+            self._grids[key] = (P, Pd, {})
+        return self._grids[key]
+
+    def __call__(self, traj, riccati):
+        P, Pd, mapped = self._sampled(traj.t, riccati)
+        K = traj.t.size
+        modes = getattr(self.law, "modes", None)
+        if not modes or not traj.modes:
+            if None not in mapped:
+                # a mapped matrix input is the horizontal concatenation [P(t_1), ..., P(t_K)]
+                mapped[None] = (self._functions[None].map(K), np.hstack(list(P)), np.hstack(list(Pd)))
+            fn, Pm, Pdm = mapped[None]
+            return np.array(fn(traj.t.reshape(1, -1), traj.x.T, traj.xhat.T, traj.xd.T, Pm, Pdm)).T
+        # a hybrid law: each grid point with the mode active there (a switch applies from t_s on)
+        starts = np.array((traj.t[0],) + tuple(traj.switch_times))
+        active = np.searchsorted(starts, traj.t, side="right") - 1
+        E = np.empty((K, self.problem.nx))
+        for k, mode in enumerate(traj.modes):
+            sel = active == k
+            m = int(sel.sum())
+            if not m:
+                continue
+            fn = self._functions[mode].map(m)
+            E[sel] = np.array(fn(traj.t[sel].reshape(1, -1), traj.x[sel].T, traj.xhat[sel].T,
+                                 traj.xd[sel].T, np.hstack(list(P[sel])), np.hstack(list(Pd[sel])))).T
+        return E
 
 
 def convergence_rate(t, x, floor=1e-10, window=(0.5, 1.0)):
@@ -119,6 +151,12 @@ def convergence_rate(t, x, floor=1e-10, window=(0.5, 1.0)):
     slope = np.polyfit(t[sel], np.log(nrm[sel]), 1)[0]
     return float(-slope)
 
+
+
+def cumulative_trapezoid(y, t):
+    """``int_t0^t y`` at every ``t`` by the trapezoidal rule, starting at 0 (the arithmetic of
+    ``scipy.integrate.cumulative_trapezoid(y, t, initial=0)``, without importing SciPy)."""
+    return np.concatenate([[0.0], np.cumsum(np.diff(t) * (y[1:] + y[:-1]) / 2.0)])
 
 @dataclass
 class LawMetrics:
@@ -192,7 +230,7 @@ def law_metrics(traj, E, optimal_cost=None, target=None, law=None):
     dist = None if sing is None else \
         float(np.min(np.abs(np.array(sing.map(traj.t.size)(traj.t.reshape(1, -1), traj.x.T)))))
     return LawMetrics(cost=float(traj.cost), gap=gap,
-                      residue_l2=float(trapezoid(e2, traj.t)), residue_max=float(e2.max()),
+                      residue_l2=float(np.trapezoid(e2, traj.t)), residue_max=float(e2.max()),
                       residue0=float(e2[0]), final_error=float(np.linalg.norm(err[-1])),
                       rate=convergence_rate(traj.t, err),
                       peak_state=float(np.linalg.norm(traj.x, axis=1).max()),
@@ -223,7 +261,7 @@ def settling_times(t, e, band=0.02):
 def linearisation_controllable(problem, tol=1e-10):
     """Whether the nominal linear system behind the residue is controllable on the horizon.
 
-    The controllability Gramian of :func:`~ocp_chained.gramians.nominal_system` over
+    The controllability Gramian of :func:`~ocp_chained.ltv.nominal_system` over
     ``[t0, tf]``; ``(controllable, lambda_min / lambda_max)``, controllable when the ratio
     exceeds ``tol``. Where it is not (e.g. a unicycle linearised at rest: ``y`` cannot be
     moved), ``lambda = P(t) x`` is no costate model and the residue means nothing.
@@ -239,7 +277,7 @@ def running_cost_history(problem, t, x, u):
     problem's running cost, :attr:`Problem.lagrange`)."""
     t = np.asarray(t, dtype=float)
     L = np.asarray(problem.lagrange.map(t.size)(t.reshape(1, -1), np.asarray(x).T, np.asarray(u).T)).ravel()
-    return cumulative_trapezoid(L, t, initial=0.0)
+    return cumulative_trapezoid(L, t)
 
 
 def cost_split(problem, t, x, u, cumulative=False):
@@ -249,7 +287,7 @@ def cost_split(problem, t, x, u, cumulative=False):
     targets ``cost.x_ref``, ``cost.u_ref`` the parts are of ``x - x_ref`` and ``u - u_ref``.
     """
     x, u = np.asarray(x) - problem.state_target(t), np.asarray(u) - problem.input_target(t)
-    parts = [cumulative_trapezoid(0.5 * np.einsum("ki,ij,kj->k", a, W, a), t, initial=0.0)
+    parts = [cumulative_trapezoid(0.5 * np.einsum("ki,ij,kj->k", a, W, a), t)
              for a, W in ((x, problem.Q), (u, problem.R))]
     return tuple(parts) if cumulative else (float(parts[0][-1]), float(parts[1][-1]))
 

@@ -16,15 +16,15 @@ import time
 import tomllib
 
 from . import __version__
-from .compare import compare, run_status, write_comparison
 from .io import ResultFolder, write_solution
 from .laws import check_problem_laws, law_names, law_parameters
-from .optimal import solve_optimal
 from .presets import load_preset, resolve_settings
 from .problem import load_problem
-from .report import report
 from .plugins import allowing_modules
 from .resources import builtin_names, builtin_path
+
+# The solver, the comparison and the report (SciPy, matplotlib) are imported by the commands
+# that use them, so that `list`, `show`, `--help` and bad input start fast.
 
 EXIT_OK, EXIT_USAGE, EXIT_NOT_CONVERGED = 0, 2, 3
 REPORT_BYTES = 20 << 20
@@ -116,9 +116,9 @@ def _print_summary(sol):
     if conv is not None and conv.get("status") == "skipped":
         print(f"  mesh convergence: skipped ({conv['reason']})")
     elif conv is not None:
-        print(f"  mesh convergence: N = {conv['N']}, |J_N - J_2N| = {_fmt(conv['error_estimate'])} "
-              f"(relative {_fmt(conv['relative_error_estimate'])}), max state difference "
-              f"{_fmt(conv['state_error_estimate'])}, observed order "
+        print(f"  mesh convergence ({conv['levels']} meshes N = {conv['N']}): estimated |J_N - J*| = "
+              f"{_fmt(conv['error_estimate'])} ({conv['estimate']}; relative {_fmt(conv['relative_error_estimate'])}), "
+              f"state {_fmt(conv['state_error_estimate'])}, observed order "
               + (_fmt(conv['observed_order'], '.2f') if conv['observed_order'] is not None
                  else conv.get('order_verdict', '-')))
     ind = sol.indirect
@@ -134,6 +134,8 @@ def _print_summary(sol):
 def cmd_solve(args):
     problem = load_problem(args.problem, parse_sets(args.set))
     preset = load_preset(args.solver)
+    from .optimal import solve_optimal  # after the input is checked: bad input exits fast
+
     checks = not args.no_checks
     ipopt = parse_sets(args.ipopt, "--ipopt", "mu_strategy=adaptive")
     with ResultFolder(args.out, expected_bytes=_solution_bytes(problem, preset)) as folder:
@@ -189,14 +191,18 @@ def _comparison_problem(args):
     return problem
 
 
-def _comparison(args, problem):
+def _comparison(args, problem, alongside=()):
+    from .compare import compare
+
     comp = compare(problem, laws=_law_list(args.laws), solver=args.solver,
                    progress=_progress(args.quiet), checks=not args.no_checks,
-                   guess_law=args.guess_law)
+                   guess_law=args.guess_law, alongside=alongside)
     return comp
 
 
 def _print_comparison(comp):
+    from .compare import run_status
+
     if hasattr(comp, "table_lines"):  # a sampled-data comparison prints its own table
         print("\n".join(comp.table_lines()))
         return
@@ -220,6 +226,8 @@ def _print_comparison(comp):
 
 def cmd_compare(args):
     problem = _comparison_problem(args)
+    from .compare import write_comparison
+
     with ResultFolder(args.out, expected_bytes=REPORT_BYTES) as folder:  # checked and locked first
         comp = _comparison(args, problem)
         paths = write_comparison(comp, folder)
@@ -229,13 +237,37 @@ def cmd_compare(args):
 
 
 def cmd_report(args):
+    if os.path.isfile(os.path.join(args.problem, "sweep.json")):  # a sweep folder: its page
+        if args.set or args.law_set or args.laws or args.guess_law:
+            raise UsageError(f"report {args.problem}: a sweep folder takes no --set, --law-set, --laws "
+                             "or --guess-law (the sweep fixed them)")
+        return sweep_page(args.problem, args.out, args.quiet)
     problem = _comparison_problem(args)
-    with ResultFolder(args.out, expected_bytes=REPORT_BYTES) as folder:  # checked and locked first
-        comp = _comparison(args, problem)
-        path = report(comp, folder, progress=_progress(args.quiet))
+    page = {}
+
+    def prepare():  # the page's imports (matplotlib) and UCC report, while the optimum is solved
+        from .report import report, ucc_for_report
+        page["report"] = report
+        page["ucc"] = None if problem.simulation["integrator"] == "fixed" else ucc_for_report(problem)
+
+    with ResultFolder(args.out or ".", expected_bytes=REPORT_BYTES) as folder:  # checked and locked first
+        comp = _comparison(args, problem, alongside=[prepare])
+        if not page:  # (a comparison that did not run them: a sampled-data problem)
+            prepare()
+        path = page["report"](comp, folder, progress=_progress(args.quiet), ucc=page["ucc"])
     _print_comparison(comp)
     print(f"  wrote {path}")
     return EXIT_OK if comp.optimal.success else EXIT_NOT_CONVERGED
+
+
+def sweep_page(folder, out=None, quiet=False):
+    """Write the page of the sweep ``folder`` (``report SWEEP_DIR``, ``sweep --report``) into
+    ``out`` (default: the sweep folder's ``report`` sub-folder); returns the exit status."""
+    from .report.sweep import sweep_report  # matplotlib: loaded only for this page
+
+    path = sweep_report(folder, out, progress=_progress(quiet))
+    print(f"  wrote {path}")
+    return EXIT_OK
 
 
 def cmd_export(args):
@@ -246,6 +278,27 @@ def cmd_export(args):
           f"{exp.t_window[1]:g}]: " + ", ".join(f.cname + "_eval" for f in exp.functions))
     print("  wrote " + ", ".join(str(p_) for p_ in (exp.source, exp.header, exp.readme)))
     return EXIT_OK
+
+
+def cmd_sweep(args):
+    from .sweep import sweep  # the sweep engine (process pools, Dask): loaded only for this command
+
+    over = {}
+    for item in args.over or []:
+        key, sep, spec = item.partition("=")
+        if not sep or not key.strip() or not spec.strip():
+            raise UsageError(f"--over {item!r}: expected KEY=SPEC, e.g. boundary.x0[0]=linspace(-3,-1,5)")
+        if key.strip() in over:
+            raise UsageError(f"--over {key.strip()}: given twice")
+        over[key.strip()] = spec.strip()
+    result = sweep(load_problem(args.problem, parse_sets(args.set)), over,
+                   laws=[] if args.laws == "none" else _law_list(args.laws),
+                   optimum=not args.no_optimum, executor=args.executor, workers=args.workers,
+                   scheduler=args.scheduler, combine="zip" if args.zip else "product", out=args.out,
+                   resume=args.resume, keep_trajectories=args.keep_trajectories, solver=args.solver,
+                   checks=args.checks, chunk_size=args.chunk_size, progress=None if args.quiet else "auto")
+    print("\n".join(result.summary_lines()))
+    return sweep_page(args.out, quiet=args.quiet) if args.report else EXIT_OK
 
 
 def _add_comparison_args(p, out_help):
@@ -328,9 +381,12 @@ def build_parser():
     p.set_defaults(func=cmd_compare)
     p = sub.add_parser("report", help="write the optimality-comparison report (self-contained HTML)",
                        description="Run the comparison and write report.html (self-contained, figures "
-                                   "embedded), comparison.json, comparison.npz and the figures as PNG.")
-    _add_comparison_args(p, "folder for the report files (default: the current folder)")
-    p.set_defaults(func=cmd_report)
+                                   "embedded), comparison.json, comparison.npz and the figures as PNG. "
+                                   "PROBLEM may also be a sweep folder (it holds sweep.json): then write "
+                                   "the sweep's page, sweep.html, and its figures.")
+    _add_comparison_args(p, "folder for the report files (default: the current folder; for a sweep "
+                            "folder, its sub-folder 'report')")
+    p.set_defaults(func=cmd_report, out=None)
     p = sub.add_parser("export", help="write a feedback law as self-contained C code",
                        description="Write the law of a problem as C code (CasADi code generation; its "
                                    "tables, e.g. a Riccati spline, as static data): NAME.c, NAME.h with "
@@ -341,6 +397,45 @@ def build_parser():
                    help="set a law parameter (repeatable), as the problem file's [laws.LAW] table does")
     p.add_argument("--out", default=".", metavar="DIR", help="folder for the C files (default: the current folder)")
     p.set_defaults(func=cmd_export)
+    p = sub.add_parser("sweep", help="run a problem over a grid of initial states, parameters or horizons",
+                       description="Solve the optimum and run the laws at every point of a grid of problem "
+                                   "keys, in chunks on a local process pool or a Dask cluster; write "
+                                   "sweep.csv (one row per point), sweep.npz and sweep.json as chunks finish. "
+                                   "SPEC: a JSON list, linspace(a,b,n), logspace(a,b,n), random(n, seed=S, "
+                                   "low=a, high=b) (uniform) or lhs(n, seed=S, low=a, high=b) (Latin "
+                                   "hypercube). Exit status 0 when every point ran (per-point statuses are "
+                                   "in the table), 2 for bad input before any work.")
+    _add_problem_args(p)
+    p.add_argument("--over", action="append", required=True, metavar="KEY=SPEC",
+                   help="a swept key (repeatable: the product grid): any --set key or a component "
+                        "such as boundary.x0[2], e.g. --over 'boundary.x0[0]=linspace(-3,-1,5)'")
+    p.add_argument("--zip", action="store_true", help="zip the --over keys (equal lengths) instead of "
+                                                      "their product")
+    p.add_argument("--laws", metavar="A,B,...",
+                   help="comma-separated law names, or 'none' (default: every law that applies to the "
+                        "problem)")
+    p.add_argument("--no-optimum", action="store_true", help="do not solve the optimum (laws only, no gaps)")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: the number of cores)")
+    p.add_argument("--executor", choices=("local", "dask"), help="a local process pool (default) or Dask")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a Dask scheduler, e.g. tcp://10.0.0.5:8786 (default with --executor dask: a "
+                        "LocalCluster of --workers processes)")
+    p.add_argument("--out", default=".", metavar="DIR", help="the sweep folder (default: the current folder)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the sweep in --out (the same sweep; a finished one is not rerun)")
+    p.add_argument("--keep-trajectories", action="store_true",
+                   help="also store every point's optimal and closed-loop t, x, u in sweep.npz")
+    p.add_argument("--solver", default="default", metavar="PRESET",
+                   help="solver preset of the optimum (default: %(default)s)")
+    p.add_argument("--checks", action="store_true",
+                   help="certify every optimum (mesh convergence, indirect check; slow: no warm starts)")
+    p.add_argument("--chunk-size", type=int, metavar="K",
+                   help="points per task (default: a sixteenth of the grid, at most 64)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--report", action="store_true",
+                   help="then write the sweep's page, sweep.html, into the sub-folder 'report' of --out "
+                        "(as 'ocp-chained report DIR' does)")
+    p.set_defaults(func=cmd_sweep)
     for name, command in sub.choices.items():  # every subcommand's --help ends with an example
         command.epilog = "example: " + EXAMPLES.get(name, f"ocp-chained {name} --help")
     return parser
@@ -353,6 +448,8 @@ EXAMPLES = {
     "compare": "ocp-chained compare ppr_tracking --law-set backstepping.k1=9 --out runs/ppr",
     "report": "ocp-chained report car_tracking --laws sfso,sfno --out report/",
     "export": "ocp-chained export car_tracking --law sfno --out sfno_c/",
+    "sweep": "ocp-chained sweep car_tracking --over 'boundary.x0[0]=linspace(-3,-1,5)' "
+             "--over 'boundary.x0[2]=linspace(2,4,5)' --laws sfso,sfno --out sweeps/car",
 }
 """One example line per subcommand, shown at the end of its --help."""
 

@@ -8,7 +8,6 @@ Riccati equation of the nominal linear error system).
 """
 from __future__ import annotations
 
-import inspect
 import time
 from dataclasses import dataclass, field
 
@@ -17,9 +16,10 @@ import numpy as np
 from .analysis import LawMetrics, law_metrics, linearisation_controllable, residue
 from .compare_sampled import compare_sampled
 from .io import ResultFolder
-from .laws import HybridLaw, applicable_laws, law_factory, make_problem_law
+from .laws import HybridLaw, Workspace, applicable_laws, make_problem_law, shared_arguments
 from .models.uncertain import uncertainty_violations
 from .optimal import solve_optimal
+from .parallel import forked
 from .riccati import solve_riccati
 from .simulate import Simulator, Trajectory
 
@@ -175,7 +175,7 @@ def write_comparison(comp, out_dir):
 
 
 def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, progress=None,
-            checks=True, guess_law=None, **solve_options):
+            checks=True, guess_law=None, workers=None, alongside=(), **solve_options):
     """Compare feedback laws with the optimum on ``problem``.
 
     Parameters
@@ -195,6 +195,14 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
         Certify the optimum: mesh convergence and the indirect TPBVP cross-check.
     guess_law : str, optional
         Start Ipopt from this law's closed-loop trajectory instead of the default guess.
+    workers : int, optional
+        Without ``guess_law`` the optimum and the laws are independent: with 2 or more
+        workers (default: the cores available) the optimum is solved in a forked worker
+        process while the laws are simulated here (:func:`ocp_chained.parallel.forked`;
+        the results are the same as in one process).
+    alongside : sequence of callable, optional
+        Run here after the laws, while the optimum is solved (e.g. the preparations of a
+        report); their results are discarded.
     **solve_options
         Passed to :func:`ocp_chained.solve_optimal`.
 
@@ -213,34 +221,47 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
     names = list(applicable_laws(problem) if laws is None else laws)
     if not names:
         raise ValueError(f"--laws: no registered law applies to problem {problem.name!r}")
-    times = {}
-    t0 = time.perf_counter()
-    if riccati is None:
-        say("Riccati equation of the nominal linear error system")
-        riccati = solve_riccati(problem)
-    times["riccati_s"] = time.perf_counter() - t0
-    built = [make_problem_law(name, problem, **_shared(name, riccati)) for name in names]
     if guess_law is not None and guess_law not in names:
         raise ValueError(f"--guess-law: {guess_law!r} is not among the compared laws {names}")
-    not_applicable = {law.name: why for law in built if (why := undefined_law(problem, law)) is not None}
-    if guess_law in not_applicable:
-        raise ValueError(f"--guess-law: {guess_law!r} is not applicable here: {not_applicable[guess_law]}")
-    runs = {}
-    for law in (law for law in built if law.name not in not_applicable):
-        say(f"law {law.name}: closed-loop simulation and residue")
+    times = {}
+
+    def laws_here():
+        """The Riccati solution, the laws and their closed loops (then ``alongside``)."""
         t0 = time.perf_counter()
-        traj = Simulator(problem, law).run(n_points=n_points)
-        runs[law.name] = (law, traj, residue(problem, law, traj, riccati))
-        times[f"{law.name}_s"] = time.perf_counter() - t0
-    guess = None
-    if guess_law is not None:
-        tr = runs[guess_law][1]
-        guess = (tr.t, tr.x, tr.u)
-    say("optimum: direct collocation + Ipopt" + (f" from the {guess_law} trajectory" if guess else ""))
-    t0 = time.perf_counter()
-    optimal = solve_optimal(problem, solver=solver, convergence=checks, indirect=checks, guess=guess,
+        ric = riccati
+        if ric is None:
+            say("Riccati equation of the nominal linear error system")
+            ric = solve_riccati(problem)
+        times["riccati_s"] = time.perf_counter() - t0
+        workspace = Workspace()  # the P2 spline and observers, built once for all the laws
+        built = [make_problem_law(name, problem, **shared_arguments(name, ric, workspace)) for name in names]
+        undefined = {law.name: why for law in built if (why := undefined_law(problem, law)) is not None}
+        if guess_law in undefined:
+            raise ValueError(f"--guess-law: {guess_law!r} is not applicable here: {undefined[guess_law]}")
+        runs = {}
+        for law in (law for law in built if law.name not in undefined):
+            say(f"law {law.name}: closed-loop simulation and residue")
+            t0 = time.perf_counter()
+            traj = Simulator(problem, law).run(n_points=n_points)
+            runs[law.name] = (law, traj, residue(problem, law, traj, ric))
+            times[f"{law.name}_s"] = time.perf_counter() - t0
+        for call in alongside:
+            call()
+        return ric, undefined, runs
+
+    def optimum(guess=None):
+        say("optimum: direct collocation + Ipopt" + (f" from the {guess_law} trajectory" if guess else ""))
+        t0 = time.perf_counter()
+        sol = solve_optimal(problem, solver=solver, convergence=checks, indirect=checks, guess=guess,
                             **solve_options)
-    times["optimal_s"] = time.perf_counter() - t0
+        return sol, time.perf_counter() - t0
+
+    if guess_law is None:  # independent: the laws here, the optimum at once in a forked worker
+        (riccati, not_applicable, runs), (optimal, times["optimal_s"]) = forked([laws_here, optimum], workers)
+    else:
+        riccati, not_applicable, runs = laws_here()
+        tr = runs[guess_law][1]
+        optimal, times["optimal_s"] = optimum((tr.t, tr.x, tr.u))
     results = {name: LawResult(law, traj, E, law_metrics(traj, E, optimal.cost, problem.state_target(traj.t), law))
                for name, (law, traj, E) in runs.items()}
     return Comparison(problem, optimal, results, riccati, times, guess_law,
@@ -306,7 +327,3 @@ def _residue_note(problem):
             f"lambda_min/lambda_max = {ratio:.2g}), so lambda = P(t) x is no costate model and the "
             "optimality residue is not meaningful")
 
-
-def _shared(name, riccati):
-    """Hand the one Riccati solution to the laws that take it."""
-    return {"riccati": riccati} if "riccati" in inspect.signature(law_factory(name)).parameters else {}

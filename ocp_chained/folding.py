@@ -29,9 +29,8 @@ from typing import Callable
 
 import casadi as ca
 import numpy as np
-import scipy.special
 
-from .gramians import ChainedNominal, TimeMatrix
+from .ltv import ChainedNominal, TimeMatrix
 from .models.chained import subsystems
 
 __all__ = ["fold_time", "Folding", "example1", "example2", "example3", "example4",
@@ -101,7 +100,7 @@ class Folding:
         domain : {"tau", "t"}
             ``"tau"``: the folded system (eq. 18) with ``u1d'``; ``"t"``: the original.
         **options
-            Passed to :class:`~ocp_chained.gramians.ChainedNominal` (``panel``, ``nodes``)
+            Passed to :class:`~ocp_chained.ltv.ChainedNominal` (``panel``, ``nodes``)
             when no exact antiderivative is known.
 
         Returns
@@ -153,8 +152,9 @@ def example1(omega=1.0, kappa="t+1"):
         k, tau_t, t_tau = t + 1, ca.log(1 + t), ca.exp(tau) - 1
 
         def U(s):
-            si1, ci1 = scipy.special.sici(w * (1 + np.asarray(s)))
-            si0, ci0 = scipy.special.sici(w)
+            from scipy.special import sici  # the sine/cosine integrals: loaded when used
+            si1, ci1 = sici(w * (1 + np.asarray(s)))
+            si0, ci0 = sici(w)
             # cos(w (r-1)) = cos(w r) cos w + sin(w r) sin w,  r = 1 + s
             return math.cos(w) * (ci1 - ci0) + math.sin(w) * (si1 - si0)
     elif kappa == "sqrt(t+1)":
@@ -162,8 +162,9 @@ def example1(omega=1.0, kappa="t+1"):
 
         def U(s):
             # int cos(w r)/sqrt(r) dr = sqrt(2 pi / w) C(sqrt(2 w r / pi)), likewise sin and S
-            S1, C1 = scipy.special.fresnel(np.sqrt(2 * w * (1 + np.asarray(s)) / math.pi))
-            S0, C0 = scipy.special.fresnel(math.sqrt(2 * w / math.pi))
+            from scipy.special import fresnel  # loaded when used
+            S1, C1 = fresnel(np.sqrt(2 * w * (1 + np.asarray(s)) / math.pi))
+            S0, C0 = fresnel(math.sqrt(2 * w / math.pi))
             return math.sqrt(2 * math.pi / w) * (math.cos(w) * (C1 - C0) + math.sin(w) * (S1 - S0))
     else:
         raise ValueError(f"kappa: expected 't+1' or 'sqrt(t+1)', got {kappa!r}")

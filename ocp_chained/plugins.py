@@ -33,8 +33,8 @@ import inspect
 import re
 import warnings
 
-__all__ = ["LAW_GROUP", "MODEL_GROUP", "PluginWarning", "allowing_modules", "load_entry_points",
-           "resolve_module_kind"]
+__all__ = ["LAW_GROUP", "MODEL_GROUP", "PluginWarning", "allowing_modules", "guarded_applies",
+           "load_entry_points", "model_with_kind", "resolve_module_kind"]
 
 MODEL_GROUP, LAW_GROUP = "ocp_chained.models", "ocp_chained.laws"
 _MODULE_KIND = re.compile(r"[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*:[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*\Z")
@@ -60,22 +60,7 @@ def model_with_kind(factory, kind):
     return build
 
 
-def _register(group, name, factory):
-    from .laws.base import law_names, register_law
-    from .models import model_kinds, register
-    if group == MODEL_GROUP:
-        if name in model_kinds():
-            raise ValueError(f"the model kind {name!r} is already registered")
-        register(name)(model_with_kind(factory, name))
-    else:
-        if name in law_names():
-            raise ValueError(f"the law {name!r} is already registered")
-        summary = getattr(factory, "summary", None) or (inspect.getdoc(factory) or name).splitlines()[0]
-        applies = getattr(factory, "applies", None)
-        register_law(name, summary, applies and _guarded(name, applies))(factory)
-
-
-def _guarded(name, applies):
+def guarded_applies(name, applies):
     """``applies`` of the plugin law ``name``; where it raises: not applicable, with a warning."""
     def check(problem):
         try:
@@ -87,13 +72,19 @@ def _guarded(name, applies):
     return check
 
 
-def load_entry_points(groups=(MODEL_GROUP, LAW_GROUP)):
-    """Register the models and laws of every installed plugin, once per group.
+def load_entry_points(group, names, register):
+    """Register the factories of every installed plugin of one entry-point group, once.
+
+    The registry calls this with its own functions (so this module knows no registry).
 
     Parameters
     ----------
-    groups : tuple of str
-        Entry-point groups to load (``MODEL_GROUP``, ``LAW_GROUP``).
+    group : str
+        ``MODEL_GROUP`` or ``LAW_GROUP``.
+    names : callable
+        ``() -> collection`` of the names registered so far.
+    register : callable
+        ``(name, factory)``: registers a plugin's factory.
 
     Warns
     -----
@@ -101,23 +92,23 @@ def load_entry_points(groups=(MODEL_GROUP, LAW_GROUP)):
         For each entry point that raises at import, is not callable or clashes with a
         registered name (it is skipped).
     """
-    for group in groups:
-        if group in _loaded:
+    if group in _loaded:
+        return
+    _loaded.add(group)  # first: a plugin that uses the registries does not load again
+    for ep in sorted(importlib.metadata.entry_points(group=group), key=lambda e: e.name):
+        try:
+            factory = ep.load()
+        except Exception as exc:  # noqa: BLE001 - any failure of foreign code is reported
+            _warn(group, ep.name, ep.value, f"import failed: {type(exc).__name__}: {exc}")
             continue
-        _loaded.add(group)  # first: a plugin that uses the registries does not load again
-        for ep in sorted(importlib.metadata.entry_points(group=group), key=lambda e: e.name):
-            try:
-                factory = ep.load()
-            except Exception as exc:  # noqa: BLE001 - any failure of foreign code is reported
-                _warn(group, ep.name, ep.value, f"import failed: {type(exc).__name__}: {exc}")
-                continue
-            if not callable(factory):
-                _warn(group, ep.name, ep.value, f"{type(factory).__name__} is not a factory (not callable)")
-                continue
-            try:
-                _register(group, ep.name, factory)
-            except ValueError as exc:
-                _warn(group, ep.name, ep.value, str(exc))
+        if not callable(factory):
+            _warn(group, ep.name, ep.value, f"{type(factory).__name__} is not a factory (not callable)")
+            continue
+        if ep.name in names():
+            kind = "model kind" if group == MODEL_GROUP else "law"
+            _warn(group, ep.name, ep.value, f"the {kind} {ep.name!r} is already registered")
+            continue
+        register(ep.name, factory)
 
 
 @contextlib.contextmanager
@@ -139,13 +130,17 @@ def is_module_kind(text):
     return isinstance(text, str) and _MODULE_KIND.match(text) is not None
 
 
-def resolve_module_kind(text, allowed=None):
+def resolve_module_kind(text, kinds, register, allowed=None):
     """Register the model factory named ``"package.module:factory"`` under that very text.
 
     Parameters
     ----------
     text : str
         ``"package.module:factory"``.
+    kinds : callable
+        ``() -> collection`` of the registered model kinds.
+    register : callable
+        ``(kind, factory)``: registers a model factory.
     allowed : bool, optional
         Whether importing user modules is allowed (default: inside :func:`allowing_modules`,
         i.e. ``--allow-module``).
@@ -161,9 +156,8 @@ def resolve_module_kind(text, allowed=None):
         If modules are not allowed, or the module or factory is missing or raises (the
         problem file's loader adds the field, ``model.kind``).
     """
-    from .models import model_kinds, register
     allowed = _allow_modules.get() if allowed is None else allowed
-    if text in model_kinds():
+    if text in kinds():
         return text
     if not allowed:
         raise ValueError(f"{text!r} names a Python module; importing it runs its code, which "
@@ -182,5 +176,5 @@ def resolve_module_kind(text, allowed=None):
         raise ValueError(f"importing {module_name!r} raised {type(exc).__name__}: {exc}") from None
     if not callable(obj):
         raise ValueError(f"{text!r} is not a model factory (not callable)")
-    register(text)(model_with_kind(obj, text))
+    register(text, model_with_kind(obj, text))
     return text

@@ -25,8 +25,9 @@ import numpy as np
 from . import expressions, signals, toml_writer
 from .io import python_values
 from .ipopt_options import check_ipopt_options
-from .models import get_model, model_factory, model_kinds
+from .models import get_model, model_factory, model_kinds, register_plugin
 from .models.uncertain import validate_uncertainty
+from .plugins import is_module_kind, resolve_module_kind
 from .reference import Reference
 from .resources import builtin_names, builtin_path
 
@@ -348,10 +349,9 @@ def _factory_params(kind, params, field):
 
 def _build_model(table, field):
     kind = table["kind"]
-    from .plugins import is_module_kind, resolve_module_kind  # a user module: code, only if allowed
-    if is_module_kind(kind):
+    if is_module_kind(kind):  # a user module: code, only if allowed
         try:
-            resolve_module_kind(kind)
+            resolve_module_kind(kind, model_kinds, register_plugin)
         except ValueError as exc:
             raise ProblemError(f"{field}.kind", str(exc)) from None
     if not isinstance(kind, str) or kind not in model_kinds():
@@ -503,31 +503,7 @@ class Problem:
             raise ProblemError("model.error", "only a tracking problem (with a [reference] table) takes this key")
 
         b = data["boundary"]
-        given = [k for k in _INITIAL_KEYS if b.get(k) is not None]  # null: "not given" (--set K=null)
-        if len(given) != 1:
-            raise ProblemError(f"boundary.{given[0] if given else 'x0'}",
-                               f"give exactly one of {', '.join('boundary.' + k for k in _INITIAL_KEYS)}")
-        key = given[0]
-        field = f"boundary.{key}"
-        if key == "x0":
-            self.x0 = _vector(b["x0"], nx, field)
-        else:
-            if key == "physical_x0":  # the physical plant's state, through its transform
-                if self.physical is None:
-                    raise ProblemError(field, "needs a [physical] plant (its transform maps the state)")
-                xp0 = _vector(b[key], self.physical.nx, field)
-                off = self.physical.transform.off_chart(xp0)
-                if off is not None:
-                    raise ProblemError(field, off)
-                xm0 = np.array(self.physical.transform.state(xp0)).ravel()
-            else:  # model_x0 (plant_x0: its former name): the model state before the error map
-                xm0 = _vector(b[key], nx, field)
-            if self.reference is None:
-                if key != "physical_x0":
-                    raise ProblemError(field, "only a tracking problem takes this key (use boundary.x0)")
-                self.x0 = xm0
-            else:
-                self.x0 = np.array(self.model.error_map(self.error)(xm0, self.reference.x0)).ravel()
+        self.x0 = self._initial_state(b)
         self.xf = _final_state(b["xf"], nx) if "xf" in b else None
         self._terminal_texts = _expression_list(b.get("terminal", []), "boundary.terminal")
 
@@ -581,9 +557,7 @@ class Problem:
                                    "lower bound, inf for an upper bound")
             if np.any(lo > hi):
                 raise ProblemError(f"bounds.{key}_max", f"must be >= bounds.{key}_min entrywise")
-        for vec, key in ((self.x0, "x0"), (self.xf, "xf")):
-            if vec is not None and (np.any(vec < self.x_min) or np.any(vec > self.x_max)):
-                raise ProblemError(f"boundary.{key}", "lies outside bounds.x_min/x_max")
+        self._check_initial()
         if np.linalg.eigvalsh(self.R).min() <= 1e-12 * np.abs(self.R).max() and \
                 not (np.all(np.isfinite(self.u_min)) and np.all(np.isfinite(self.u_max))):
             raise ProblemError("cost.R", "must be positive definite unless every input is bounded "
@@ -748,6 +722,72 @@ class Problem:
             g = expressions.compile_expressions(self._path_texts, symbols, "constraints.path")
             self.path = ca.Function("path", [t, x, u], [g], ["t", "x", "u"], ["g"])
 
+    def _initial_state(self, b):
+        """``x0`` from the ``[boundary]`` table's one initial-state key (in the problem's
+        coordinates: through the error map and the physical transform where given so)."""
+        nx = self.model.nx
+        given = [k for k in _INITIAL_KEYS if b.get(k) is not None]  # null: "not given" (--set K=null)
+        if len(given) != 1:
+            raise ProblemError(f"boundary.{given[0] if given else 'x0'}",
+                               f"give exactly one of {', '.join('boundary.' + k for k in _INITIAL_KEYS)}")
+        key = given[0]
+        field = f"boundary.{key}"
+        if key == "x0":
+            return _vector(b["x0"], nx, field)
+        if key == "physical_x0":  # the physical plant's state, through its transform
+            if self.physical is None:
+                raise ProblemError(field, "needs a [physical] plant (its transform maps the state)")
+            xp0 = _vector(b[key], self.physical.nx, field)
+            off = self.physical.transform.off_chart(xp0)
+            if off is not None:
+                raise ProblemError(field, off)
+            xm0 = np.array(self.physical.transform.state(xp0)).ravel()
+        else:  # model_x0 (plant_x0: its former name): the model state before the error map
+            xm0 = _vector(b[key], nx, field)
+        if self.reference is None:
+            if key != "physical_x0":
+                raise ProblemError(field, "only a tracking problem takes this key (use boundary.x0)")
+            return xm0
+        return np.array(self.model.error_map(self.error)(xm0, self.reference.x0)).ravel()
+
+    def with_initial(self, overrides):
+        """This problem with another initial state, validated at the cost of that alone.
+
+        Parameters
+        ----------
+        overrides : dict
+            Dotted keys of the initial state only: ``{"boundary.x0": [...]}`` (or
+            ``boundary.model_x0`` / ``plant_x0`` / ``physical_x0``; ``None`` removes one).
+
+        Returns
+        -------
+        Problem
+            Equal to :meth:`with_overrides` of the same keys (which re-validates everything),
+            sharing this problem's compiled model, reference and costs.
+
+        Raises
+        ------
+        ProblemError
+            Naming the field, as loading a problem file would.
+        """
+        bad = [k for k in overrides if not k.startswith("boundary.") or k.split(".", 1)[1] not in _INITIAL_KEYS]
+        if bad:
+            raise ValueError(f"{bad[0]}: not an initial-state key (expected one of "
+                             f"{', '.join('boundary.' + k for k in _INITIAL_KEYS)})")
+        data = apply_overrides(self.source_data, overrides)
+        point = copy.copy(self)
+        point.source_data = data
+        point.x0 = point._initial_state(data["boundary"])
+        point._check_initial()
+        point._check_finite()
+        point.data = point._resolved(data)
+        return point
+
+    def _check_initial(self):
+        for vec, key in ((self.x0, "x0"), (self.xf, "xf")):
+            if vec is not None and (np.any(vec < self.x_min) or np.any(vec > self.x_max)):
+                raise ProblemError(f"boundary.{key}", "lies outside bounds.x_min/x_max")
+
     def _check_finite(self):
         """Evaluate the compiled expressions at x0, u = 0 and five times of the horizon: a
         non-finite value (``a/0``, ``log(-1)``) is bad input naming the expression."""
@@ -839,18 +879,6 @@ class Problem:
         """The running cost ``L(t, x, u)``: ``1/2 (x - x_ref)'Q(x - x_ref) + 1/2 (u - u_ref)'R(u - u_ref)``
         plus ``cost.lagrange``, for casadi or numpy column vectors (:attr:`lagrange`)."""
         return self.lagrange(t, x, u)
-
-    def terminal_weight(self):
-        """The terminal weight ``S`` as an array, or ``None`` without terminal cost.
-
-        For ``cost.terminal = "riccati"`` it is ``P(tf)`` of the differential Riccati
-        equation of the nominal linear error system (:func:`ocp_chained.riccati.solve_riccati`),
-        so that ``1/2 x(tf)' S x(tf)`` approximates the cost beyond the horizon.
-        """
-        if self.terminal == "riccati":
-            from .riccati import solve_riccati
-            return np.asarray(solve_riccati(self).P(self.tf))
-        return self.S
 
     def reference_state(self, t):
         """Reference state at times ``t`` as an array ``(len(t), nxd)`` (zero width without one)."""

@@ -1,22 +1,22 @@
 """Reference trajectories: ``x_d' = f(t, x_d, u_d(t))``, ``x_d(t0) = x_d0`` ([NearOpt] eq. 2).
 
 ``u_d(t)`` is given by expression strings of ``t`` and stays symbolic (CasADi), so any
-derivative of it is exact. ``x_d(t)`` is integrated once, on demand, with a high-order
-explicit method at tight tolerance and dense output, in consecutive chunks of a fixed
-length (the horizon), so a value never depends on which times were asked for before.
+derivative of it is exact. ``x_d(t)`` is integrated once, on demand, by CVODES (Adams, at
+tight tolerance; compiled, one integrator reused) with a checked quintic Hermite dense
+output (:mod:`ocp_chained.dense`), in consecutive chunks of a fixed length (the horizon),
+so a value never depends on which times were asked for before.
 """
 from __future__ import annotations
 
-import warnings
-
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from . import expressions
+from .dense import CompiledFlow
 
 RTOL = 1e-12
 ATOL = 1e-13
+DENSE_TOL = 1e-12
 
 
 class Reference:
@@ -39,6 +39,8 @@ class Reference:
     ----------
     ud : casadi.Function
         ``(t) -> u_d``.
+    rhs : casadi.Function
+        ``(t, x_d) -> x_d'``, the reference ODE.
     """
 
     def __init__(self, model, u_exprs, x0, t0=0.0, chunk=10.0):
@@ -51,9 +53,10 @@ class Reference:
         self._t = t
         self.ud = ca.Function("ud", [t], [self._ud_expr], ["t"], ["ud"])
         xd = ca.SX.sym("xd", model.nx)
-        self._rhs = ca.Function("fd", [t, xd], [model.f(t, xd, self._ud_expr)])
+        self.rhs = ca.Function("fd", [t, xd], [model.f(t, xd, self._ud_expr)])
         self.chunk = float(chunk)
         self._chunks = []  # dense solutions on [t0 + k chunk, t0 + (k+1) chunk]
+        self._flow = None
 
     def ud_sx(self, t):
         """``u_d`` as an SX expression of the symbol (or number) ``t``."""
@@ -65,19 +68,21 @@ class Reference:
         return np.array(self.ud.map(t.size)(t.reshape(1, -1))).T
 
     def _extend(self, t_end):
-        rhs = self._rhs
+        if self._flow is None:  # one compiled integrator for every chunk (its start a parameter)
+            t, x = ca.SX.sym("t"), ca.SX.sym("xd", self.model.nx)
+            self._flow = CompiledFlow(t, x, self.rhs(t, x), RTOL, ATOL)
         while self.t0 + len(self._chunks) * self.chunk < t_end:
             k = len(self._chunks)
             a, b = self.t0 + k * self.chunk, self.t0 + (k + 1) * self.chunk
-            xa = self.x0 if k == 0 else self._chunks[-1](b - self.chunk)
-            with warnings.catch_warnings(), np.errstate(all="ignore"):
-                warnings.simplefilter("ignore")  # a failure is reported below, not as warnings
-                sol = solve_ivp(lambda t, x: np.asarray(rhs(t, x)).ravel(), (a, b), xa,
-                                method="DOP853", rtol=RTOL, atol=ATOL, dense_output=True)
-            if not sol.success or not np.all(np.isfinite(sol.y)):
-                raise ValueError(f"reference.u: the reference state cannot be integrated on [{a:g}, {b:g}] "
-                                 f"(it blows up: {sol.message})")
-            self._chunks.append(sol.sol)
+            xa = self.x0 if k == 0 else self._chunks[-1].y[-1]
+            try:
+                dense = self._flow.solve(a, self.chunk, xa, DENSE_TOL)
+            except RuntimeError:  # CVODES gave up: the solution is not finite on the chunk
+                dense = None
+            if dense is None or not np.all(np.isfinite(dense.y)):
+                raise ValueError(f"reference.u: the reference state cannot be integrated on "
+                                 f"[{a:g}, {b:g}] (it blows up: the integrator cannot continue)")
+            self._chunks.append(dense)
 
     def xd(self, t):
         """Reference state at the times ``t`` (``t >= t0``): array ``(len(t), nx)``."""

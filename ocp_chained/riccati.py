@@ -12,23 +12,31 @@
 * the algebraic Riccati equation of time-invariant data.
 
 The DRE is integrated in symmetric-vectorised form (the upper triangle of P), so P is
-symmetric by construction, with SciPy's LSODA (automatic stiff/non-stiff switching) and
-the analytic Jacobian ``dF/dP [X] = -(X Acl + Acl' X)``, ``Acl = A - B R^{-1} B' P``.
-``P(t)`` is the integrator's dense output; ``P'(t)`` is evaluated from the equation itself.
+symmetric by construction. Where the data are CasADi (the nominal systems of
+:mod:`ocp_chained.ltv` always are) it is compiled: one CVODES integrator (BDF, Newton with
+the exact Jacobian) in reversed time ``s = t_hi - t``, with the reference state ``x_d`` the
+matrices depend on carried in the same ODE, and the whole output grid in one call; Python
+only sets up. ``P(t)`` between the grid points is the quintic Hermite interpolant of ``P``,
+``P'`` and ``P''`` (both from the equation), on a grid refined until the interpolant of
+every other point predicts the rest to ``dense_tol``. Python callables as data fall back to
+SciPy's LSODA with the analytic Jacobian ``dF/dP [X] = -(X Acl + Acl' X)``,
+``Acl = A - B R^{-1} B' P`` and its dense output. ``P'(t)`` is evaluated from the equation itself.
 """
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
-import scipy.linalg
-from scipy.integrate import solve_ivp
 
-from .gramians import TimeMatrix, nominal_system, split_applies
+from .dense import CompiledFlow
+from .ltv import TimeMatrix, nominal_system, split_applies, split_weights
 from .problem import ProblemError
 
 __all__ = ["solve_riccati", "solve_dre", "solve_periodic_dre", "solve_are", "DRESolution",
-           "ChainedRiccati", "split_weights"]
+           "ChainedRiccati", "terminal_weight"]
 
-METHOD, RTOL, ATOL = "LSODA", 1e-12, 1e-14
+METHOD, RTOL, ATOL = "auto", 1e-12, 1e-14
+DENSE_TOL = 1e-10  # relative accuracy asked of P(t) between the compiled integrator's grid points
+REFERENCE_TOL = 1e-6  # the backward reference may depart this far from the forward one
 
 
 def _weight(value, name, n):
@@ -58,7 +66,7 @@ class _RiccatiRHS:
         if self.R.constant and not np.all(np.linalg.eigvalsh(self.R(0.0)) > 0):
             raise ValueError("R: must be positive definite")
         self.iu = np.triu_indices(n)
-        k = len(self.iu[0])
+        k = self.k = len(self.iu[0])
         self.D = np.zeros((n * n, k))            # vec(P) = D p (row-major vec)
         self.D[self.iu[0] * n + self.iu[1], np.arange(k)] = 1.0
         self.D[self.iu[1] * n + self.iu[0], np.arange(k)] = 1.0
@@ -97,6 +105,53 @@ class _RiccatiRHS:
         return -self.E @ K @ self.D
 
 
+class _CompiledDRE:
+    """The DRE (eq. 26/28) as one CVODES integrator in reversed time ``s = t_hi - t``.
+
+    The state is ``(p, w)``: the upper triangle of ``P`` and the auxiliary (reference) state
+    the matrices depend on, with its own ODE (:class:`~ocp_chained.dense.CompiledFlow`).
+    Built once; each sweep is one call over the whole output grid.
+    """
+
+    def __init__(self, rhs, rtol, atol):
+        n, k = rhs.n, len(rhs.iu[0])
+        aux_rhs = next((M.aux_rhs for M in (rhs.A, rhs.B, rhs.Q, rhs.R) if M.aux is not None), None)
+        self.aux = next((M.aux for M in (rhs.A, rhs.B, rhs.Q, rhs.R) if M.aux is not None), None)
+        nw = 0 if aux_rhs is None else aux_rhs.size1_in(1)
+        t, w, p = ca.SX.sym("t"), ca.SX.sym("w", nw), ca.SX.sym("p", k)
+        P = ca.SX.zeros(n, n)
+        for j, (r, c) in enumerate(zip(*rhs.iu)):
+            P[r, c] = P[c, r] = p[j]
+        A, B, M, R = (X.symbolic(t, w) for X in (rhs.A, rhs.B, rhs.Q, rhs.R))
+        F = -(P @ A + A.T @ P - P @ B @ ca.solve(R, B.T) @ P + M)
+        f = ca.vertcat(*[F[r, c] for r, c in zip(*rhs.iu)])
+        wdot = ca.SX(0, 1) if aux_rhs is None else aux_rhs(t, w)
+        self.k, self.nw = k, nw
+        self._flow = CompiledFlow(t, ca.vertcat(p, w), ca.vertcat(f, wdot), rtol, atol, backward=True)
+
+    @property
+    def nfev(self):
+        return self._flow.nfev
+
+    def sweep(self, t_hi, t_lo, p_hi, span):
+        """Integrate from ``P(t_hi)`` (upper triangle ``p_hi``) down to ``t_lo``; dense output."""
+        w_hi = np.zeros(0) if self.aux is None else np.asarray(self.aux(np.array([t_hi]))).ravel()
+        dense = self._flow.solve(t_hi, t_hi - t_lo, np.r_[p_hi, w_hi], DENSE_TOL, columns=slice(0, self.k))
+        self._check_reference(dense.times, dense.y, span)
+        return dense
+
+    def _check_reference(self, times, Y, span):
+        """The reference state integrated backward with P must be the forward one."""
+        if self.nw == 0:
+            return
+        forward = np.asarray(self.aux(times))
+        err = np.abs(Y[:, self.k:] - forward).max() / max(1.0, np.abs(forward).max())
+        if not err <= REFERENCE_TOL:
+            raise RuntimeError(f"Riccati integration on [{span[0]:g}, {span[1]:g}]: the reference state "
+                               f"integrated backward departs from the forward one by {err:.3g} (relative); "
+                               "the reference is unstable backward: pass method='LSODA'")
+
+
 class DRESolution:
     """A solution ``P(t)`` of the differential Riccati equation.
 
@@ -114,13 +169,16 @@ class DRESolution:
         ``||P(t) - P(t + T)||`` of the backward integration.
     nfev : int
         Right-hand-side evaluations of the last sweep.
+    method : str
+        ``"cvodes"`` (compiled) or the SciPy method used.
     """
 
-    def __init__(self, rhs, sol, t_span, period=None, sweeps=1, periodic_error=None, nfev=0):
+    def __init__(self, rhs, sol, t_span, period=None, sweeps=1, periodic_error=None, nfev=0, method="cvodes"):
         self._rhs, self._sol = rhs, sol
         self.n = rhs.n
         self.t_span = (float(t_span[0]), float(t_span[1]))
         self.period, self.sweeps, self.periodic_error, self.nfev = period, sweeps, periodic_error, nfev
+        self.method = method
 
     def _times(self, t):
         t = np.asarray(t, dtype=float)
@@ -141,26 +199,43 @@ class DRESolution:
     def P(self, t):
         """``P(t)``: ``(n, n)`` for a scalar ``t``, ``(len(t), n, n)`` for an array."""
         t, s = self._times(t)
-        return self._shape(t, self._rhs.sym(self._sol(s).T))
+        return self._shape(t, self._rhs.sym(self._sol(s)[:self._rhs.k].T))
 
     def Pdot(self, t):
         """``P'(t)`` from the Riccati equation itself, shaped like :meth:`P`."""
         t, s = self._times(t)
-        return self._shape(t, self._rhs.pdot(s, self._rhs.sym(self._sol(s).T)))
+        return self._shape(t, self._rhs.pdot(s, self._rhs.sym(self._sol(s)[:self._rhs.k].T)))
 
     def eigenvalues(self, t):
         """Eigenvalues of ``P(t)`` in ascending order, ``(n,)`` or ``(len(t), n)``."""
         return np.linalg.eigvalsh(self.P(t))
 
 
-def _sweep(rhs, t_hi, t_lo, P_hi, method, rtol, atol):
-    """Integrate the DRE backward from ``P(t_hi) = P_hi`` to ``t_lo``."""
+def _solver(rhs, method, rtol, atol):
+    """``sweep(t_hi, t_lo, P_hi) -> (dense output, nfev)`` of the chosen integrator."""
+    compiled = all(M.compiled for M in (rhs.A, rhs.B, rhs.Q, rhs.R))
+    if method == "auto":
+        method = "cvodes" if compiled else "LSODA"
+    if method == "cvodes":
+        if not compiled:
+            raise ValueError("method: 'cvodes' needs constant or CasADi data (A, B, Q, R); "
+                             "use 'auto' or a SciPy method for Python callables")
+        dre = _CompiledDRE(rhs, rtol, atol)
+
+        def sweep(t_hi, t_lo, P_hi):
+            return dre.sweep(t_hi, t_lo, np.asarray(P_hi, dtype=float)[rhs.iu], (t_lo, t_hi)), dre.nfev
+        return method, sweep
+    from scipy.integrate import solve_ivp
+
     jac = rhs.jac if method in ("Radau", "BDF", "LSODA") else None
-    sol = solve_ivp(rhs.fun, (t_hi, t_lo), np.asarray(P_hi, dtype=float)[rhs.iu], method=method,
-                    rtol=rtol, atol=atol, jac=jac, dense_output=True)
-    if not sol.success:
-        raise RuntimeError(f"Riccati integration on [{t_lo:g}, {t_hi:g}] failed: {sol.message}")
-    return sol
+
+    def sweep(t_hi, t_lo, P_hi):
+        sol = solve_ivp(rhs.fun, (t_hi, t_lo), np.asarray(P_hi, dtype=float)[rhs.iu], method=method,
+                        rtol=rtol, atol=atol, jac=jac, dense_output=True)
+        if not sol.success:
+            raise RuntimeError(f"Riccati integration on [{t_lo:g}, {t_hi:g}] failed: {sol.message}")
+        return sol.sol, sol.nfev
+    return method, sweep
 
 
 def _terminal(rhs, terminal):
@@ -179,15 +254,17 @@ def solve_dre(A, B, Q, R, t_span, terminal=None, *, method=METHOD, rtol=RTOL, at
     ----------
     A, B : array_like or casadi.Function or callable or TimeMatrix
         System matrices ``A(t)`` (n x n), ``B(t)`` (n x m); see
-        :class:`~ocp_chained.gramians.TimeMatrix`.
+        :class:`~ocp_chained.ltv.TimeMatrix`.
     Q, R : same
         State weight ``M = C' Q_y C`` (n x n, PSD) and input weight (m x m, PD).
     t_span : (float, float)
         ``(t_lo, t_hi)``; the equation runs from ``t_hi`` down to ``t_lo``.
     terminal : array_like, optional
         ``P(t_hi)``, symmetric; zero by default.
-    method : str, default "LSODA"
-        A :func:`scipy.integrate.solve_ivp` method; the implicit ones get the analytic Jacobian.
+    method : str, default "auto"
+        ``"cvodes"``: compiled (CasADi's CVODES; constant or CasADi data only);
+        a :func:`scipy.integrate.solve_ivp` method (the implicit ones get the analytic
+        Jacobian); ``"auto"``: ``"cvodes"`` where the data allow it, ``"LSODA"`` otherwise.
     rtol, atol : float, default 1e-12, 1e-14
 
     Returns
@@ -198,8 +275,9 @@ def solve_dre(A, B, Q, R, t_span, terminal=None, *, method=METHOD, rtol=RTOL, at
     lo, hi = float(t_span[0]), float(t_span[1])
     if not hi > lo:
         raise ValueError(f"t_span: expected (t_lo, t_hi) with t_lo < t_hi, got {t_span!r}")
-    sol = _sweep(rhs, hi, lo, _terminal(rhs, terminal), method, rtol, atol)
-    return DRESolution(rhs, sol.sol, (lo, hi), nfev=sol.nfev)
+    method, sweep = _solver(rhs, method, rtol, atol)
+    sol, nfev = sweep(hi, lo, _terminal(rhs, terminal))
+    return DRESolution(rhs, sol, (lo, hi), nfev=nfev, method=method)
 
 
 def solve_periodic_dre(A, B, Q, R, t0, period, terminal=None, *, tol=1e-10, max_periods=100,
@@ -237,17 +315,18 @@ def solve_periodic_dre(A, B, Q, R, t0, period, terminal=None, *, tol=1e-10, max_
         raise ValueError(f"period: expected a positive number, got {period!r}")
     lo, hi = float(t0), float(t0) + float(period)
     s = np.linspace(lo, hi, grid)
+    method, sweep = _solver(rhs, method, rtol, atol)
     P_hi, prev, diff = _terminal(rhs, terminal), None, np.nan
     for k in range(1, max_periods + 1):
-        sol = _sweep(rhs, hi, lo, P_hi, method, rtol, atol)
-        vals = sol.sol(s)
+        sol, nfev = sweep(hi, lo, P_hi)
+        vals = sol(s)[:rhs.k]
         if prev is not None:
             diff = np.linalg.norm(rhs.sym((vals - prev).T), ord=2, axis=(1, 2)).max()
             size = np.linalg.norm(rhs.sym(vals.T), ord=2, axis=(1, 2)).max()
             if diff <= tol * max(size, np.finfo(float).tiny):
-                return DRESolution(rhs, sol.sol, (lo, hi), period=float(period), sweeps=k,
-                                   periodic_error=float(diff), nfev=sol.nfev)
-        prev, P_hi = vals, rhs.sym(sol.y[:, -1])[0]
+                return DRESolution(rhs, sol, (lo, hi), period=float(period), sweeps=k,
+                                   periodic_error=float(diff), nfev=nfev, method=method)
+        prev, P_hi = vals, rhs.sym(vals[:, 0])[0]
     raise RuntimeError(f"periodic Riccati solution not reached in {max_periods} periods "
                        f"(last ||P(t) - P(t + T)|| = {diff:.3g}); raise max_periods or check "
                        "stabilisability / detectability")
@@ -266,6 +345,8 @@ def solve_are(A, B, Q, R):
     ndarray, shape (n, n)
         Symmetric (``scipy.linalg.solve_continuous_are``, symmetrised).
     """
+    import scipy.linalg
+
     A, B, Q, R = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, Q, R))
     P = scipy.linalg.solve_continuous_are(A, B, Q, R)
     return 0.5 * (P + P.T)
@@ -315,27 +396,6 @@ class ChainedRiccati:
         return np.linalg.eigvalsh(self.P(t))
 
 
-def split_weights(problem):
-    """``(q1, Q2, r1, r2)`` of the split cost (eq. 24) of a chained problem.
-
-    The split ``P = diag(p1, P2)`` needs ``Q = diag(q1, Q2)`` (no weight coupling ``x1e``
-    with ``z``; the paper's ``Q2 = q2 C2' C2``) and a diagonal ``R = diag(r1, r2)``.
-
-    Raises
-    ------
-    ProblemError
-        Naming ``cost.Q`` or ``cost.R`` when the structure is missing.
-    """
-    Q, R = problem.Q, problem.R
-    if np.any(Q[0, 1:] != 0):
-        raise ProblemError("cost.Q", "the subsystem split P = diag(p1, P2) (eq. 27) needs no weight "
-                           "coupling x1e with the other states (Q[0, 1:] = 0); use nominal='jacobian'")
-    if R.shape != (2, 2) or R[0, 1] != 0:
-        raise ProblemError("cost.R", "the subsystem split P = diag(p1, P2) (eq. 27) needs a diagonal "
-                           "R = diag(r1, r2); use nominal='jacobian'")
-    return float(Q[0, 0]), Q[1:, 1:], float(R[0, 0]), float(R[1, 1])
-
-
 def solve_riccati(problem, *, horizon="infinite", period=None, horizon_factor=3.0,
                   nominal="auto", method=METHOD, rtol=RTOL, atol=ATOL, tol=1e-10, max_periods=100):
     """Riccati solution ``P(t)`` of a problem's nominal linear (error) system.
@@ -356,7 +416,7 @@ def solve_riccati(problem, *, horizon="infinite", period=None, horizon_factor=3.
     horizon_factor : float, default 3.0
         Far terminal time of the non-periodic infinite-horizon solution.
     nominal : {"auto", "split", "jacobian"}
-        The nominal system (:func:`~ocp_chained.gramians.nominal_system`). ``"split"``
+        The nominal system (:func:`~ocp_chained.ltv.nominal_system`). ``"split"``
         (the default where it applies, infinite horizon only) gives
         ``P = diag(p1, P2(t))``, ``p1 = sqrt(q1 r1)``, ``P2`` from (eq. 28) with
         ``A2 = u1d A*``, ``B2``, ``Q2 = Q[1:, 1:]`` (``q2 C2' C2`` in the paper), ``r2``.
@@ -414,3 +474,15 @@ def solve_riccati(problem, *, horizon="infinite", period=None, horizon_factor=3.
     if use_split:
         return ChainedRiccati(np.sqrt(q1 * r1), sol, q1, Q2, r1, r2)
     return sol
+
+
+def terminal_weight(problem):
+    """The terminal weight ``S`` of a problem as an array, or ``None`` without terminal cost.
+
+    For ``cost.terminal = "riccati"`` it is ``P(tf)`` of the infinite-horizon Riccati
+    solution of the nominal linear error system (:func:`solve_riccati`), so that
+    ``1/2 x(tf)' S x(tf)`` approximates the cost beyond the horizon.
+    """
+    if problem.terminal == "riccati":
+        return np.asarray(solve_riccati(problem).P(problem.tf))
+    return problem.S

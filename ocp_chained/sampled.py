@@ -36,6 +36,7 @@ import casadi as ca
 import numpy as np
 
 from .simulate import Trajectory
+from .riccati import terminal_weight
 
 __all__ = ["SampledSimulator", "SampledTrajectory", "simulate_sampled"]
 
@@ -225,7 +226,7 @@ class SampledSimulator:
         J = R[:, nx + nu + nh]
         q = R[:, nx + nu + nh + 1:2 * nx + nu + nh + 1]
         peaks = R[:, 2 * nx + nu + nh + 1:]
-        Sw = p.terminal_weight()
+        Sw = terminal_weight(p)
         cost = float(J[-1] + (0.5 * x[-1] @ Sw @ x[-1] if Sw is not None and not diverged else 0.0))
         acc = s[nx + nh:nx + nh + 2]
         peak = s[nx + nh + 2 + nu:nx + nh + 2 + 2 * nu]

@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from .laws.hybrid import HybridLaw
+from .riccati import terminal_weight
 
 __all__ = ["Simulator", "Trajectory", "simulate"]
 
@@ -158,6 +159,7 @@ class Simulator:
             guards[mode](t, x) if mode in guards else 0,
             law.singular(t, x) if law.singular is not None else 0)]) for mode in fns}
         self._steps = {}
+        self._terminal = None
 
     def _error_state(self, t, q, xd):
         p = self.problem
@@ -362,17 +364,20 @@ class Simulator:
             S = np.full((grid.size, s0.size), np.nan)
             S[0] = s0
         if mode_at is None:
-            X, U = self._outputs.map(grid.size)(grid.reshape(1, -1), S.T) if plan is None else \
-                self._loops[plan[0][0]][1].map(grid.size)(grid.reshape(1, -1), S.T)
+            # a Function called with K columns evaluates column by column (no map to build)
+            outputs = self._outputs if plan is None else self._loops[plan[0][0]][1]
+            X, U = outputs(grid.reshape(1, -1), S.T)
             X, U = np.array(X).T, np.array(U).T
         else:
             X, U = np.empty((grid.size, p.nx)), np.empty((grid.size, p.nu))
             for mode in dict.fromkeys(mode_at):
                 sel = mode_at == mode
-                Xm, Um = self._loops[mode][1].map(int(sel.sum()))(grid[sel].reshape(1, -1), S[sel].T)
+                Xm, Um = self._loops[mode][1](grid[sel].reshape(1, -1), S[sel].T)
                 X[sel], U[sel] = np.array(Xm).T, np.array(Um).T
         J = S[:, -1]
-        Sw = p.terminal_weight()
+        if self._terminal is None:  # S (for cost.terminal = "riccati": P(tf)), once per simulator
+            self._terminal = (terminal_weight(p),)
+        Sw = self._terminal[0]
         cost = float(J[-1] + (0.5 * X[-1] @ Sw @ X[-1] if Sw is not None else 0.0))
         if stop is not None:  # the run ended on the singular surface: no cost on [t0, tf]
             cost = float("nan")

@@ -29,7 +29,7 @@ def test_solve_writes_the_contract_files(tmp_path, capsys):
     assert set(data["pmp"]) >= {"hamiltonian_spread", "stationarity_max", "costate_residual_max"}
     assert abs(data["cost"] - 2 * math.pi) / (2 * math.pi) < 1e-8
     assert data["iterations"] > 0 and data["build_time_s"] > 0 and data["solve_time_s"] > 0
-    assert data["convergence"]["N"] == [50, 100, 200]
+    assert data["convergence"]["N"] == [13, 25, 50] and data["convergence"]["levels"] == "coarser"
     assert data["indirect"]["status"] == "converged"
     arrays = np.load(tmp_path / "solution.npz")
     m = 50 * 3 + 1

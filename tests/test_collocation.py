@@ -106,15 +106,27 @@ def test_lqr_cost_and_costates_match_riccati(lqr, scheme, degree, tol_lam):
 
 @pytest.mark.parametrize("scheme,degree,order", [("radau", 3, 5), ("legendre", 2, 4)])
 def test_observed_order_matches_theory(lqr, scheme, degree, order):
-    p, _ = lqr
-    sol = solve_optimal(p, scheme=scheme, degree=degree, N=12, convergence=True)
-    conv = sol.convergence
-    assert conv["N"] == [12, 24, 48]
+    p, P = lqr
+    sol = solve_optimal(p, scheme=scheme, degree=degree, N=48, convergence=True)
+    conv = sol.convergence  # the cheap certificate: merged meshes N/4, N/2 below the solve's N
+    assert conv["levels"] == "coarser" and conv["N"] == [12, 24, 48]
     # coarse meshes of this test are honestly reported as unresolved; Ipopt converged on all
     assert set(conv["status"]) <= {"optimal", "mesh_unresolved"} and conv["order_verdict"] == "asymptotic"
     assert conv["observed_order"] == pytest.approx(order, abs=0.3)
     assert conv["state_order"] == pytest.approx(order, abs=0.5)
-    assert conv["error_estimate"] == pytest.approx(abs(conv["cost"][0] - conv["cost"][1]))
+    q = conv["observed_order"]
+    assert conv["estimate"] == "Richardson"
+    assert conv["error_estimate"] == pytest.approx(abs(conv["cost"][1] - conv["cost"][2]) / (2 ** q - 1))
+    # against the exact error: J* = x0' P(0) x0 / 2 (finite-horizon LQR)
+    J = 0.5 * p.x0 @ P(p.t0)[0] @ p.x0
+    assert conv["error_estimate"] == pytest.approx(abs(sol.cost - J), rel=0.5)
+    # the bisected meshes (2N, 4N) observe the same order
+    coll = Collocation(p, resolve_settings(p, scheme=scheme, degree=degree, N=12))
+    fine = mesh_convergence(coll, coll.solve(), coarser=False)
+    assert fine["levels"] == "finer" and fine["N"] == [12, 24, 48] and fine["estimate"] == "finer mesh"
+    assert fine["observed_order"] == pytest.approx(order, abs=0.3)
+    assert fine["error_estimate"] == pytest.approx(abs(fine["cost"][0] - fine["cost"][1]))
+    np.testing.assert_allclose(fine["cost"], conv["cost"], rtol=1e-10)  # the same three meshes
 
 
 def test_nonuniform_mesh_and_refinement(lqr):
@@ -127,7 +139,7 @@ def test_nonuniform_mesh_and_refinement(lqr):
     assert abs(sol.cost - J) / J <= 1e-7
     coll = Collocation(p, resolve_settings(p), mesh=mesh)
     conv = mesh_convergence(coll, coll.solve(), refinements=1)
-    assert conv["N"] == [40, 80] and conv["observed_order"] is None
+    assert conv["N"] == [20, 40] and conv["observed_order"] is None and conv["estimate"] == "bound"
     assert conv["error_estimate"] < 1e-6
 
 

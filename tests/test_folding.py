@@ -13,7 +13,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from ocp_chained.folding import example1, example2, example3, example4, fold_time
-from ocp_chained.gramians import Antiderivative, ChainedNominal, LTVSystem, gramian, ucc_report
+from ocp_chained.gramians import gramian, ucc_report
+from ocp_chained.ltv import Antiderivative, ChainedNominal, LTVSystem
 from helpers import record
 
 RNG = np.random.default_rng(11)

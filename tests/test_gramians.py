@@ -8,8 +8,8 @@ import scipy.linalg
 from scipy.integrate import quad_vec
 
 from ocp_chained import load_problem, ucc_report
-from ocp_chained.gramians import (Antiderivative, ChainedNominal, LTVSystem, TimeMatrix, gramian,
-                                  nominal_system, uco_report)
+from ocp_chained.gramians import gramian, uco_report
+from ocp_chained.ltv import Antiderivative, ChainedNominal, LTVSystem, TimeMatrix, nominal_system
 from ocp_chained.models.chained import exp_shift
 from helpers import record
 

@@ -10,7 +10,8 @@ import pytest
 import scipy.linalg
 
 import ocp_chained as oc
-from ocp_chained.gramians import LTVSystem, gramian
+from ocp_chained.gramians import gramian
+from ocp_chained.ltv import LTVSystem
 from ocp_chained.interop import closed_loop, linearize, to_control
 from ocp_chained.laws import make_law
 from ocp_chained.riccati import solve_are, solve_dre

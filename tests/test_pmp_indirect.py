@@ -6,6 +6,7 @@ import pytest
 import ocp_chained as oc
 from ocp_chained.optimal import solve_optimal
 from ocp_chained.optimal.indirect import IndirectCheck, indirect_check
+from ocp_chained.riccati import terminal_weight
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +22,7 @@ def test_car_tracking_problem_data(car):
     np.testing.assert_allclose(p.x0, [-2.0, -1.0, np.pi, 0.0])
     np.testing.assert_allclose(np.diag(p.Q), [1, 1, 0, 0])
     np.testing.assert_allclose(np.diag(p.R), [20, 20])
-    assert p.xf is None and p.terminal_weight() is None
+    assert p.xf is None and terminal_weight(p) is None
 
 
 def test_car_tracking_converges_and_agrees_between_N_and_2N(car):

@@ -6,6 +6,7 @@ import pytest
 
 import ocp_chained as oc
 from ocp_chained.problem import ProblemError
+from ocp_chained.riccati import terminal_weight
 
 BUILTINS = ["car_tracking", "chained_steering", "double_integrator_lqr", "ppr_tracking"]
 
@@ -24,7 +25,7 @@ def test_car_tracking_data():
     assert p.is_tracking and p.error == "group" and p.nx == 4
     assert np.allclose(p.x0, [-2, -1, math.pi, 0]) and p.tf == pytest.approx(20 * math.pi)
     assert np.allclose(np.diag(p.Q), [1, 1, 0, 0]) and np.allclose(np.diag(p.R), [20, 20])
-    assert p.xf is None and p.terminal_weight() is None
+    assert p.xf is None and terminal_weight(p) is None
     assert not p.uses_reference_state  # the group error system depends on u_d(t) only
 
 
@@ -72,7 +73,7 @@ def test_overrides_and_constant_expressions():
 
 def test_matrix_weights_and_terminal():
     p = oc.load_problem("double_integrator_lqr")
-    assert np.allclose(p.terminal_weight(), [[2, 0.5], [0.5, 1]])
+    assert np.allclose(terminal_weight(p), [[2, 0.5], [0.5, 1]])
     p = oc.load_problem("double_integrator_lqr", {"cost.Q": [[1, 0.2], [0.2, 1]]})
     assert p.Q[0, 1] == 0.2
 
@@ -156,3 +157,23 @@ def test_custom_model_with_params_and_time():
             "horizon": {"tf": 1}, "boundary": {"x0": [1]}, "cost": {"R": [1]}}
     p = oc.load_problem(data)
     assert float(p.dynamics(0.5, 1.0, 2.0, [])) == pytest.approx(-2 * math.pi + 2 * math.sin(0.5))
+
+
+@pytest.mark.parametrize("name,key,shift", [("car_tracking", "x0", 0.3), ("ppr_tracking", "model_x0", 0.1),
+                                            ("bryson_denham", "x0", 0.05)])
+def test_with_initial_equals_with_overrides(name, key, shift):
+    p = oc.load_problem(name)
+    value = [(float(v) if isinstance(v, (int, float)) else 0.0) + shift for v in p.source_data["boundary"][key]]
+    fast, full = p.with_initial({f"boundary.{key}": value}), p.with_overrides({f"boundary.{key}": value})
+    assert np.array_equal(fast.x0, full.x0) and fast.to_json() == full.to_json()
+    assert np.array_equal(p.x0, oc.load_problem(name).x0)  # the original is unchanged
+
+
+def test_with_initial_checks_like_a_problem_file():
+    p = oc.load_problem("bryson_denham_bounded")
+    with pytest.raises(ProblemError, match="boundary.x0"):
+        p.with_initial({"boundary.x0": [1.0, 1.0]})  # above the state bound x <= 1/9
+    with pytest.raises(ProblemError, match="boundary.x0"):
+        p.with_initial({"boundary.x0": [0.0]})
+    with pytest.raises(ValueError, match="cost.Q: not an initial-state key"):
+        p.with_initial({"cost.Q": [1, 1]})

@@ -8,6 +8,7 @@ from scipy.integrate import solve_ivp
 
 from ocp_chained import ProblemError, load_problem, solve_riccati
 from ocp_chained.riccati import ChainedRiccati, DRESolution, solve_are, solve_dre, solve_periodic_dre
+from ocp_chained.riccati import terminal_weight
 
 PERIOD = 20 * math.pi
 RNG = np.random.default_rng(20240501)
@@ -145,7 +146,7 @@ def test_car_symmetry_and_shapes(car_periodic):
 
 def test_terminal_weight_riccati(car_periodic, record_property):
     prob = load_problem("car_tracking", {"cost.terminal": "riccati"})
-    S = prob.terminal_weight()
+    S = terminal_weight(prob)
     assert S.shape == (4, 4)
     gap = np.abs(S - car_periodic.P(prob.tf)).max()
     record(record_property, "car_terminal_weight_vs_periodic", gap)
@@ -276,7 +277,7 @@ def test_ppr_tracking_linearisation(record_property):
     P = sol.P(t)
     assert P.shape == (31, 6, 6) and np.array_equal(P, np.swapaxes(P, 1, 2))
     assert np.linalg.eigvalsh(P).min() > 0
-    S = prob.terminal_weight()
+    S = terminal_weight(prob)
     np.testing.assert_allclose(S, sol.P(30.0), rtol=1e-12)
     tm, h = np.linspace(1.0, 29.0, 15), 1e-4
     fd = (sol.P(tm + h) - sol.P(tm - h)) / (2 * h)

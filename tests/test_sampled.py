@@ -132,7 +132,8 @@ def test_segment_optimum_and_law_costs(name):
     opt = comp.optimal
     assert opt.status == "optimal" and comp.segment.tf == 10.0
     conv = opt.convergence
-    assert abs(conv["cost"][1] - conv["cost"][0]) <= 1e-6 * abs(conv["cost"][0])   # two meshes agree
+    assert conv["relative_error_estimate"] <= 1e-6       # the certificate: J*'s estimated error (Richardson)
+    assert abs(conv["cost"][-1] - conv["cost"][-2]) <= 1e-4 * abs(conv["cost"][-1])   # N/2 and N agree
     for res in comp.laws.values():
         m = res.metrics
         if m["status"] == "ok" or m["diverged_at"] > comp.segment.tf:

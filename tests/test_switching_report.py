@@ -18,8 +18,8 @@ def test_direct_comparison_optimum_is_certified(direct):
     o = direct.optimal
     assert o.status == "optimal"
     conv = o.convergence
-    assert conv["relative_error_estimate"] < 1e-6          # two meshes agree to 1e-6 relative
-    assert abs(conv["cost"][1] - conv["cost"][0]) / conv["cost"][1] < 1e-6
+    assert conv["relative_error_estimate"] < 1e-6          # the estimated error of J*, relative
+    assert abs(conv["cost"][-1] - conv["cost"][-2]) / conv["cost"][-1] < 1e-6  # N/2 and N agree
     assert o.indirect["status"] == "converged" and o.indirect["cost_rel_diff"] < 1e-6
     assert o.pmp["stationarity_max"] < 1e-8 and o.pmp["hamiltonian_relative_spread"] < 1e-5
     assert o.cost == pytest.approx(1.6527347, rel=1e-6)

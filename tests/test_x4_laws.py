@@ -335,7 +335,7 @@ def test_optimum_is_certified_and_below_every_law(name, record_property):
     conv = opt.convergence
     record(record_property, f"{name}_J_star", float(opt.cost))
     assert opt.status == "optimal"
-    assert conv["cost_diff"][0] / abs(opt.cost) < 1e-6          # two meshes agree
+    assert conv["cost_diff"][-1] / abs(opt.cost) < 1e-6         # N/2 and N agree
     assert opt.pmp["hamiltonian_relative_spread"] < 1e-6          # autonomous: H constant
     for law, res in comp.laws.items():
         m = res.metrics

@@ -15,6 +15,9 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..fastcall import FastFunction
+from ..plugins import LAW_GROUP, guarded_applies, load_entry_points
+
 
 @dataclass(frozen=True)
 class Observer:
@@ -77,10 +80,20 @@ class FeedbackLaw:
         return 0 if self.observer is None else int(self.fn.size1_in(2))
 
     def __call__(self, t, x, xhat=None, xd=None):
-        """Evaluate ``u`` numerically at one time."""
-        xhat = np.zeros(0) if xhat is None else xhat
-        xd = np.zeros(self.fn.size1_in(3)) if xd is None else xd
-        return np.array(self.fn(t, x, xhat, xd)).ravel()
+        """Evaluate ``u`` numerically at one time (through a buffer: no DM conversions)."""
+        fast = self.__dict__.get("_fast")
+        if fast is None:
+            fast = FastFunction(self.fn)
+            object.__setattr__(self, "_fast", fast)  # built on first use, not part of the value
+        xhat = np.zeros(self.fn.nnz_in(2)) if xhat is None else xhat
+        xd = np.zeros(self.fn.nnz_in(3)) if xd is None else xd
+        return fast(t, x, xhat, xd)[0].ravel()
+
+    def __getstate__(self):  # the buffer is rebuilt where the law is used
+        return {k: v for k, v in self.__dict__.items() if k != "_fast"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
 
     def to_control(self, problem=None, name=None):
         """The law as a python-control controller (``control.NonlinearIOSystem``).
@@ -162,10 +175,17 @@ def register_law(name, summary, applies=None):
     return deco
 
 
+def _register_plugin(name, factory):
+    """Register a plugin's law: its summary from ``factory.summary`` or the docstring's first
+    line, its ``applies`` guarded (a raising ``applies`` means not applicable)."""
+    summary = getattr(factory, "summary", None) or (inspect.getdoc(factory) or name).splitlines()[0]
+    applies = getattr(factory, "applies", None)
+    register_law(name, summary, applies and guarded_applies(name, applies))(factory)
+
+
 def _registry():
     """``_LAWS``, with the laws of installed plugins (entry points, loaded on first use)."""
-    from ..plugins import LAW_GROUP, load_entry_points
-    load_entry_points((LAW_GROUP,))
+    load_entry_points(LAW_GROUP, _LAWS.keys, _register_plugin)
     return _LAWS
 
 
@@ -215,9 +235,34 @@ def make_law(name, problem, **params):
     return factory(problem, **params)
 
 
-SHARED = ("riccati",)
-"""Factory arguments that the comparison hands over (one Riccati solution for every law),
-not parameters a user sets."""
+SHARED = ("riccati", "workspace")
+"""Factory arguments that the comparison hands over (one Riccati solution and one
+:class:`Workspace` for every law), not parameters a user sets."""
+
+
+class Workspace:
+    """What the laws of one problem and one Riccati solution share, built once.
+
+    A comparison makes one and hands it to every factory that takes ``workspace``; a
+    factory asks it for a piece by a key that names everything the piece depends on
+    besides the problem and the Riccati solution (e.g. the observer's window), so two laws
+    with the same key get the same object and nothing else.
+    """
+
+    def __init__(self):
+        self._pieces = {}
+
+    def get(self, key, build):
+        """The piece ``key``, built by ``build()`` the first time it is asked for."""
+        if key not in self._pieces:
+            self._pieces[key] = build()
+        return self._pieces[key]
+
+
+def shared_arguments(name, riccati, workspace):
+    """The :data:`SHARED` arguments that law ``name``'s factory takes."""
+    taken = inspect.signature(law_factory(name)).parameters
+    return {k: v for k, v in (("riccati", riccati), ("workspace", workspace)) if k in taken}
 
 
 @dataclass(frozen=True)

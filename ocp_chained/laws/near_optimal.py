@@ -22,7 +22,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..gramians import split_applies
+from ..ltv import split_applies
 from ..models.chained import subsystems
 from ..observers.ltv import ltv_observer
 from ..riccati import solve_riccati
@@ -58,10 +58,12 @@ def riccati_spline(problem, riccati=None, step=GRID_STEP):
     return float(P[0, 0, 0]), ca.Function("P2", [t], [ca.reshape(spline(t), n - 1, n - 1)])
 
 
-def _pieces(problem, riccati):
+def _pieces(problem, riccati, workspace):
     n = problem.nx
     sub = subsystems(n)
-    p1, P2f = riccati_spline(problem, riccati)
+    if riccati is None:
+        riccati = solve_riccati(problem)
+    p1, P2f = _shared(workspace, ("P2 spline", id(riccati)), lambda: riccati_spline(problem, riccati))
     q2, r1, r2 = problem.Q[1, 1], problem.R[0, 0], problem.R[1, 1]
     return n, sub, p1, P2f, q2, r1, r2
 
@@ -72,9 +74,13 @@ def _pinv_term(P2, Y):
     return -ca.dot(b, Y) / ca.dot(b, b)
 
 
-def _state_feedback(problem, name, title, near, riccati):
+def _shared(workspace, key, build):
+    return build() if workspace is None else workspace.get(key, build)
+
+
+def _state_feedback(problem, name, title, near, riccati, workspace):
     _check_problem(problem, name)
-    n, sub, p1, P2f, q2, r1, r2 = _pieces(problem, riccati)
+    n, sub, p1, P2f, q2, r1, r2 = _pieces(problem, riccati, workspace)
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", n)
     xd = ca.SX.sym("xd", problem.nxd)
@@ -92,10 +98,11 @@ def _state_feedback(problem, name, title, near, riccati):
     return FeedbackLaw(name=name, title=title, fn=fn, params={"p1": p1})
 
 
-def _output_feedback(problem, name, title, near, delta, zhat0, riccati):
+def _output_feedback(problem, name, title, near, delta, zhat0, riccati, workspace):
     _check_problem(problem, name)
-    n, sub, p1, P2f, q2, r1, r2 = _pieces(problem, riccati)
-    observer = ltv_observer(problem, delta=delta, zhat0=zhat0)
+    n, sub, p1, P2f, q2, r1, r2 = _pieces(problem, riccati, workspace)
+    key = ("LTV observer", float(delta), None if zhat0 is None else tuple(np.ravel(zhat0).tolist()))
+    observer = _shared(workspace, key, lambda: ltv_observer(problem, delta=delta, zhat0=zhat0))
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", n)
     xd = ca.SX.sym("xd", problem.nxd)
@@ -118,7 +125,7 @@ def _output_feedback(problem, name, title, near, delta, zhat0, riccati):
 
 @register_law("sfso", "state-feedback sub-optimal tracking, chained form ([NearOpt] eq. 39)",
               split_applies)
-def sfso(problem, riccati=None):
+def sfso(problem, riccati=None, workspace=None):
     """State-feedback sub-optimal law (39): the linear optimal control of the nominal system.
 
     Parameters
@@ -127,26 +134,30 @@ def sfso(problem, riccati=None):
         A tracking problem of the (n,2) chained form with the group error.
     riccati : object, optional
         A Riccati solution with vectorised ``P(t)``; solved here when omitted.
+    workspace : Workspace, optional
+        Pieces shared with the other laws of a comparison (the ``P2`` spline, the observer).
     """
-    return _state_feedback(problem, "sfso", "state feedback, sub-optimal (39)", False, riccati)
+    return _state_feedback(problem, "sfso", "state feedback, sub-optimal (39)", False, riccati, workspace)
 
 
 @register_law("sfno", "state-feedback near-optimal tracking, chained form ([NearOpt] eqs. 49, 52)",
               split_applies)
-def sfno(problem, riccati=None):
+def sfno(problem, riccati=None, workspace=None):
     """State-feedback near-optimal law (49)+(52): (39) plus the residue-minimising term.
 
     Parameters
     ----------
     problem : Problem
     riccati : object, optional
+    workspace : Workspace, optional
+        Pieces shared with the other laws of a comparison (the ``P2`` spline, the observer).
     """
-    return _state_feedback(problem, "sfno", "state feedback, near-optimal (49)+(52)", True, riccati)
+    return _state_feedback(problem, "sfno", "state feedback, near-optimal (49)+(52)", True, riccati, workspace)
 
 
 @register_law("ofso", "output-feedback sub-optimal tracking with LTV observer ([NearOpt] eqs. 58-60, 70)",
               split_applies)
-def ofso(problem, delta=2.0, zhat0=None, riccati=None):
+def ofso(problem, delta=2.0, zhat0=None, riccati=None, workspace=None):
     """Output-feedback sub-optimal law (70) with the observer (58)-(60).
 
     Parameters
@@ -157,14 +168,16 @@ def ofso(problem, delta=2.0, zhat0=None, riccati=None):
     zhat0 : array_like, optional
         Initial estimate of ``z``.
     riccati : object, optional
+    workspace : Workspace, optional
+        Pieces shared with the other laws of a comparison (the ``P2`` spline, the observer).
     """
     return _output_feedback(problem, "ofso", "output feedback, sub-optimal (70)", False, delta,
-                            zhat0, riccati)
+                            zhat0, riccati, workspace)
 
 
 @register_law("ofno", "output-feedback near-optimal tracking with LTV observer ([NearOpt] eqs. 69, 71, 72)",
               split_applies)
-def ofno(problem, delta=2.0, zhat0=None, riccati=None):
+def ofno(problem, delta=2.0, zhat0=None, riccati=None, workspace=None):
     """Output-feedback near-optimal law (69)+(71)+(72) with the observer (58)-(60).
 
     Parameters
@@ -173,6 +186,8 @@ def ofno(problem, delta=2.0, zhat0=None, riccati=None):
     delta : float
     zhat0 : array_like, optional
     riccati : object, optional
+    workspace : Workspace, optional
+        Pieces shared with the other laws of a comparison (the ``P2`` spline, the observer).
     """
     return _output_feedback(problem, "ofno", "output feedback, near-optimal (69)+(71)", True, delta,
-                            zhat0, riccati)
+                            zhat0, riccati, workspace)

@@ -36,7 +36,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from . import register
+from .registry import register
 from .base import Transform, build_model, real_param
 
 __all__ = ["rotation", "kinematic_matrix", "chained_coordinates", "chained_input_matrix",

@@ -12,7 +12,7 @@ import math
 
 import casadi as ca
 
-from . import register
+from .registry import register
 from .base import build_model
 
 

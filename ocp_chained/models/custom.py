@@ -9,7 +9,7 @@ from __future__ import annotations
 import casadi as ca
 
 from .. import expressions
-from . import register
+from .registry import register
 from .base import build_model
 
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from . import register
+from .registry import register
 from .base import Model, build_model, real_param
 
 __all__ = ["PlantClass", "MechanicalModel", "ball_beam", "mass_spring_damper", "lagrange_dynamics",

@@ -21,7 +21,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from . import register
+from .registry import register
 from .base import Transform, build_model, real_param
 
 __all__ = ["second_order_chained", "ppr", "ppr_lbar", "check_configuration", "ppr_reference",

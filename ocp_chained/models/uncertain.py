@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from .. import expressions
-from . import register
+from .registry import register
 from .base import build_model
 from .vehicles import unicycle_xi_transform
 

@@ -32,7 +32,7 @@ import math
 
 import casadi as ca
 
-from . import register
+from .registry import register
 from .base import Transform, build_model, real_param
 
 __all__ = ["car_like", "unicycle", "unicycle_chained", "unicycle_xi_transform"]

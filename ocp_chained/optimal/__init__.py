@@ -10,7 +10,7 @@ import os
 import numpy as np
 
 from ..presets import resolve_settings
-from ..problem import MAX_INTERVALS, Problem, load_problem
+from ..problem import Problem, load_problem
 from .collocation import Collocation, CollocationScheme, check_memory, mesh_convergence
 from .mesh import refine_mesh
 from .indirect import indirect_check
@@ -23,7 +23,7 @@ __all__ = ["solve_optimal", "Collocation", "CollocationScheme", "OptimalSolution
 def solve_optimal(problem, *, solver="default", N=None, degree=None, scheme=None, mesh=None,
                   tol=None, max_iter=None, x0=None, guess=None, warm_start=None, verbose=False,
                   expand=False, convergence=False, indirect=False, refine=None, tolerance=None,
-                  ipopt=None, progress=None):
+                  ipopt=None, progress=None, derivatives="assembled"):
     """Solve ``problem`` by direct collocation and Ipopt.
 
     Parameters
@@ -47,8 +47,10 @@ def solve_optimal(problem, *, solver="default", N=None, degree=None, scheme=None
     expand : bool, default False
         Expand the NLP to SX (faster iterations, slower build).
     convergence : bool or int, default False
-        Also solve on meshes bisected ``convergence`` times (``True``: 2) and report the
-        error estimate and observed order in ``solution.convergence``.
+        Also solve on meshes merged pairwise ``convergence`` times (``True``: 2, i.e.
+        ``N/2`` and ``N/4``, a fraction of the solve's cost), and report the estimated
+        error of this solution's cost (Richardson, with the observed order) in
+        ``solution.convergence`` (:func:`mesh_convergence`).
     indirect : bool, default False
         Also solve the state-costate boundary-value problem from this solution
         (:func:`indirect_check`) and report the differences in ``solution.indirect``.
@@ -61,6 +63,9 @@ def solve_optimal(problem, *, solver="default", N=None, degree=None, scheme=None
         Further Ipopt options (validated by Ipopt).
     progress : callable, optional
         Called with one line of text after each refinement round.
+    derivatives : {"assembled", "casadi"}, default "assembled"
+        How the NLP's derivatives are built (see :class:`Collocation`); every NLP of the
+        solve (refinement rounds, the certificate's meshes) uses the same.
 
     Returns
     -------
@@ -88,25 +93,19 @@ def solve_optimal(problem, *, solver="default", N=None, degree=None, scheme=None
     N0 = (np.asarray(mesh).size - 1 if mesh is not None else
           problem.grid.size - 1 if problem.grid is not None else settings.N)
     check_memory(problem, settings.degree, N0)
-    coll = Collocation(problem, settings, mesh=mesh, verbose=verbose, expand=expand)
+    coll = Collocation(problem, settings, mesh=mesh, verbose=verbose, expand=expand, derivatives=derivatives)
     solution = coll.solve(x0=x0, guess=guess, warm_start=warm_start)
     if settings.refine:
         coll, solution = _refine(coll, solution, settings, x0, verbose, expand, progress)
     if solution.converged and convergence:
+        # the cheap certificate: the same problem on the merged meshes N/2, N/4 (warm-started)
         refinements = 2 if convergence is True else convergence
-        finest = coll.N * 2 ** refinements
-        try:
-            if finest > MAX_INTERVALS:
-                raise ValueError(f"its finest mesh would have {finest} intervals, more than {MAX_INTERVALS}")
-            check_memory(problem, settings.degree, finest)
-        except ValueError as exc:
-            solution.convergence = {"status": "skipped", "reason": str(exc).replace("mesh.N: ", "")}
-        else:
-            solution.convergence = mesh_convergence(coll, solution, refinements, x0=x0, expand=expand)
+        solution.convergence = mesh_convergence(coll, solution, refinements, x0=x0, expand=expand)
         rel = solution.convergence.get("relative_error_estimate")
         if solution.status == "optimal" and rel is not None and rel > settings.tolerance:
             solution.status = "mesh_unresolved"
-            solution.status_reason = (f"the mesh-convergence check: |J_N - J_2N| / |J_N| = {rel:.2e} exceeds "
+            solution.status_reason = (f"the mesh-convergence check: the estimated |J_N - J*| / |J_N| = {rel:.2e} "
+                                      f"({solution.convergence['estimate']}, from N = {solution.convergence['N']}) exceeds "
                                       f"the tolerance {settings.tolerance:.1e}")
     if solution.converged and indirect:
         solution.indirect = indirect_check(problem, solution)
@@ -144,7 +143,8 @@ def _refine(coll, solution, settings, x0, verbose, expand, progress):
             history[-1]["note"] = f"stopped: {exc}"
             break
         p = coll.problem  # the mesh in the problem's nominal time (tf: its guess when free)
-        coll = Collocation(p, settings, mesh=p.t0 + (p.tf - p.t0) * new, verbose=verbose, expand=expand)
+        coll = Collocation(p, settings, mesh=p.t0 + (p.tf - p.t0) * new, verbose=verbose, expand=expand,
+                           derivatives=coll.derivatives)
         solution = coll.solve(x0=x0, guess=solution)
         record(solution)
     solution.refinement = history

@@ -25,8 +25,11 @@ bounds on the variables (controls at the collocation points, states at every nod
 Build
 -----
 The per-interval equations and cost are one SX Function, evaluated on all intervals by
-``Function.map(N)`` inside an MX graph; CasADi differentiates the small SX function (exact
-Jacobian and Hessian) and Ipopt (MUMPS) solves. Expanding the whole NLP to SX
+``Function.map(N)`` inside an MX graph. Its exact derivatives (constraint Jacobian,
+objective gradient, Lagrangian Hessian) are assembled from the interval's own SX
+derivatives (:mod:`ocp_chained.optimal.derivatives`: the same sparsity and values as
+CasADi's derivatives of the whole graph, to round-off; build and solve about 2x faster
+for ``car_tracking`` at N = 800), and Ipopt (MUMPS) solves. Expanding the whole NLP to SX
 (``expand=True``) makes the function evaluations several times faster but the build much
 slower (symbolic AD of the whole graph: about 1.5 s for ``car_tracking`` at N = 800,
 against 0.2 s for the mapped MX graph, which is therefore the default).
@@ -85,6 +88,8 @@ import casadi as ca
 import numpy as np
 
 from ..presets import resolve_settings
+from ..riccati import terminal_weight
+from .derivatives import assembled_derivatives
 from .mesh import MeshErrorEstimator, lagrange_basis
 from .pmp import PMPCheck, costates_from_multipliers
 from .solution import OptimalSolution
@@ -199,6 +204,11 @@ class Collocation:
         Show Ipopt's iteration lines (print level at least 5).
     expand : bool, default False
         Expand the NLP to SX (see the module docstring).
+    derivatives : {"assembled", "casadi"}, default "assembled"
+        The constraint Jacobian, objective gradient and Lagrangian Hessian handed to Ipopt:
+        assembled from each interval's SX derivatives (:mod:`ocp_chained.optimal.derivatives`;
+        equal to CasADi's to round-off, faster), or CasADi's derivatives of the whole graph.
+        With ``expand`` CasADi's are used.
 
     Attributes
     ----------
@@ -210,7 +220,7 @@ class Collocation:
         Seconds spent building graphs and solvers so far.
     """
 
-    def __init__(self, problem, settings=None, mesh=None, *, verbose=False, expand=False):
+    def __init__(self, problem, settings=None, mesh=None, *, verbose=False, expand=False, derivatives="assembled"):
         start = time.perf_counter()
         self.problem = p = problem
         self.settings = settings if settings is not None else resolve_settings(problem)
@@ -227,7 +237,7 @@ class Collocation:
         self.N = N = self._s.size - 1
         d, nx, nu = sc.degree, p.nx, p.nu
         self._set_times(p.tf)
-        self._S = p.terminal_weight()
+        self._S = terminal_weight(p)
         if p.uses_reference_state:
             self._xdc = p.reference_state(self.t_collocation)
             self._xdm = p.reference_state(self.mesh)
@@ -241,6 +251,11 @@ class Collocation:
         self._ng = nx * d + (0 if sc.end_is_point else nx)
         self._opts = {**s.ipopt_options(verbose), "expand": bool(expand), "error_on_fail": False}
         self._nlp = self._build_nlp()
+        if derivatives not in ("assembled", "casadi"):
+            raise ValueError(f"derivatives: expected 'assembled' or 'casadi', got {derivatives!r}")
+        self.derivatives = derivatives
+        if derivatives == "assembled" and not expand:
+            self._opts.update(assembled_derivatives(self, self._graph))
         self._solver = ca.nlpsol("collocation", "ipopt", self._nlp, self._opts)
         self._solver_warm = None
         self._lam_T = self._terminal_costate()
@@ -309,6 +324,7 @@ class Collocation:
         hk = span * ca.DM(np.diff(self._s)).T
         G, Q, PATH = F.map(N)(XS, W, tk, hk, XD)
         XT = W[end, N - 1]
+        self._graph = {"x": V, "p": P, "W": W, "XS": XS, "XD": XD, "tf": tf, "XT": XT}
         g = [ca.vec(G)]
         if nfix:
             g.append(XT[np.flatnonzero(self._fixed).tolist()] - P[nx:nx + nfix])
@@ -317,7 +333,8 @@ class Collocation:
         if self._npath:
             g.append(ca.vec(PATH))
         J = ca.sum2(Q) + self._terminal_cost(tf, XT)
-        return {"x": V, "p": P, "f": J, "g": ca.vertcat(*g)}
+        self._graph.update(f=J, g=ca.vertcat(*g))
+        return {"x": V, "p": P, "f": J, "g": self._graph["g"]}
 
     def _terminal_cost(self, tf, xT):
         """``1/2 x(T)' S x(T) + mayer(T, x(T)) + weight T`` (T the final time)."""
@@ -617,12 +634,15 @@ def _bound_violation(p, xc, uc, xe):
     return worst
 
 
-def mesh_convergence(collocation, solution, refinements=2, x0=None, expand=False):
-    """Solve on meshes refined by bisection and estimate the discretisation error.
+def mesh_convergence(collocation, solution, refinements=2, x0=None, expand=False, coarser=True):
+    """Solve on bisected or merged meshes and estimate the discretisation error of ``solution``.
 
-    Every interval of ``collocation.mesh`` is halved ``refinements`` times (``N, 2N, 4N,
-    ...``); each level starts from the previous level's solution. The coarse mesh points
-    are mesh points of every finer mesh, so states are compared there.
+    With ``coarser`` (the default, the cheap certificate) every pair of neighbouring
+    intervals of ``collocation.mesh`` is merged ``refinements`` times (``N/2, N/4, ...``):
+    those solves cost a fraction of the one certified. Otherwise every interval is halved
+    (``2N, 4N, ...``: a check at the cost of larger solves). Each level starts from the
+    solution it is nearest to; the points of the coarser of two levels are points of the
+    finer one, so states are compared there.
 
     Parameters
     ----------
@@ -630,44 +650,61 @@ def mesh_convergence(collocation, solution, refinements=2, x0=None, expand=False
         The NLP that produced ``solution``.
     solution : OptimalSolution
     refinements : int, default 2
-        Number of bisections (at least 1; 2 are needed for an observed order).
+        Number of merges or bisections (at least 1; 2 are needed for an observed order).
     x0 : array_like, optional
         Initial state used for ``solution`` (default: the problem's).
     expand : bool, default False
+    coarser : bool, default True
+        Merge (``N/2, N/4``) rather than bisect (``2N, 4N``).
 
     Returns
     -------
     dict
-        ``N`` (list), ``cost`` (list), ``status`` (list), ``cost_diff`` (``|J_k - J_k+1|``),
-        ``state_diff`` (max over the coarse mesh points and components of the state
-        difference between consecutive levels), ``error_estimate`` (``|J_N - J_2N|``, the
-        estimate for ``solution``), ``relative_error_estimate``, ``state_error_estimate``,
-        ``observed_order`` (``log2`` of the ratio of the last two cost differences, reported
-        only in the asymptotic range: between 0.5 and the scheme's cost order + 1, else
-        ``None`` with ``order_verdict`` "not asymptotic", "round-off" (a difference below
-        ``1e3 eps max(1, |J|)``) or "too few meshes"), and ``state_order`` /
-        ``state_order_verdict`` (the same for the state differences). "not asymptotic"
-        usually means the differences are set by the solver tolerance, not by the mesh
-        (the mesh is already converged to that level). A problem
-        with a continuum of optima (chained steering: the phase of the optimal circle is
-        free) gives meaningless state differences and state orders.
+        ``levels`` ("coarser" or "finer"); ``N``, ``cost``, ``status`` (lists, from the
+        coarsest mesh to the finest); ``cost_diff`` (``|J_k - J_k+1|``) and ``state_diff``
+        (max over the coarser level's mesh points and the components) of consecutive
+        levels; ``observed_order`` (``log2`` of the ratio of the last two cost differences,
+        reported only in the asymptotic range: between 0.5 and the scheme's cost order + 1,
+        else ``None`` with ``order_verdict`` "not asymptotic", "round-off" (a difference
+        below ``1e3 eps max(1, |J|)``) or "too few meshes") and ``state_order`` /
+        ``state_order_verdict`` (the same for the state differences);
+        ``error_estimate``: the estimated ``|J_N - J*|`` of ``solution`` itself (``N`` its
+        mesh), ``relative_error_estimate`` (divided by ``|J_N|``), ``state_error_estimate``,
+        and ``estimate`` saying how: for coarser levels "Richardson" (``|J_N/2 - J_N| /
+        (2^q - 1)`` with the observed order ``q``) or "bound" (``|J_N/2 - J_N|`` itself,
+        when no order is observed); for finer levels "finer mesh" (``|J_N - J_2N|``).
+        "not asymptotic" usually means the differences are set by the solver tolerance,
+        not by the mesh. A problem with a continuum of optima (chained steering: the
+        phase of the optimal circle is free) gives meaningless state differences and orders.
     """
     if not isinstance(refinements, int) or isinstance(refinements, bool) or refinements < 1:
         raise ValueError(f"convergence: expected a number of refinements >= 1, got {refinements!r}")
-    levels = [solution]
     p = collocation.problem
-    sn = collocation.normalised_mesh
+    meshes = [collocation.normalised_mesh]
     for _ in range(refinements):
-        sn = np.sort(np.concatenate([sn, 0.5 * (sn[:-1] + sn[1:])]))
-        fine = Collocation(p, collocation.settings, mesh=p.t0 + (p.tf - p.t0) * sn, expand=expand)
-        levels.append(fine.solve(x0=x0, guess=levels[-1]))
-    N0 = collocation.N
+        sn = meshes[-1]
+        if coarser:
+            if sn.size < 3:
+                break
+            merged = sn[::2]
+            meshes.append(merged if merged[-1] == sn[-1] else np.append(merged, sn[-1]))
+        else:
+            meshes.append(np.sort(np.concatenate([sn, 0.5 * (sn[:-1] + sn[1:])])))
+    if len(meshes) < 2:
+        return {"status": "skipped", "reason": f"a mesh of {collocation.N} interval(s) has no coarser level"}
+    levels = [solution]
+    for sn in meshes[1:]:
+        other = Collocation(p, collocation.settings, mesh=p.t0 + (p.tf - p.t0) * sn, expand=expand,
+                            derivatives=collocation.derivatives)
+        levels.append(other.solve(x0=x0, guess=levels[-1] if not coarser else solution))
+    if coarser:  # coarsest first, like the finer levels
+        levels, meshes = levels[::-1], meshes[::-1]
     costs = [s.cost for s in levels]
     cost_diff = [abs(a - b) for a, b in zip(costs, costs[1:])]
     state_diff = []
-    for i, (a, b) in enumerate(zip(levels, levels[1:])):
-        # level i has N0 2^i intervals; the coarse points are every 2^(i+1)-th of level i+1
-        state_diff.append(float(np.max(np.abs(a.x_mesh[::2 ** i] - b.x_mesh[::2 ** (i + 1)]))))
+    for (a, sa), (b, sb) in zip(zip(levels, meshes), zip(levels[1:], meshes[1:])):
+        at = np.searchsorted(sb, sa)  # the coarser level's mesh points among the finer one's
+        state_diff.append(float(np.max(np.abs(a.x_mesh - b.x_mesh[at]))))
     level = 1e3 * np.finfo(float).eps  # round-off level
     floor = level * max(1.0, abs(costs[-1]))
     xfloor = level * max(1.0, float(np.max(np.abs(solution.x))))
@@ -688,15 +725,25 @@ def mesh_convergence(collocation, solution, refinements=2, x0=None, expand=False
 
     cost_order, cost_verdict = order(cost_diff, floor)
     state_order, state_verdict = order(state_diff, xfloor)
+    if not coarser:
+        error, how, xerror = cost_diff[0], "finer mesh", state_diff[0]
+    elif cost_order is not None:  # Richardson: J_N/2 - J_N = (2^q - 1)(J_N - J*) asymptotically
+        error, how = cost_diff[-1] / (2.0 ** cost_order - 1.0), "Richardson"
+        xerror = state_diff[-1] / (2.0 ** state_order - 1.0) if state_order is not None else state_diff[-1]
+    else:
+        error, how, xerror = cost_diff[-1], "bound", state_diff[-1]
+    J = solution.cost
     return {
-        "N": [N0 * 2 ** i for i in range(len(levels))],
+        "levels": "coarser" if coarser else "finer",
+        "N": [int(s.mesh["N"]) for s in levels],
         "cost": costs,
         "status": [s.status for s in levels],
         "cost_diff": cost_diff,
         "state_diff": state_diff,
-        "error_estimate": cost_diff[0],
-        "relative_error_estimate": cost_diff[0] / abs(costs[0]) if costs[0] else None,
-        "state_error_estimate": state_diff[0],
+        "error_estimate": error,
+        "relative_error_estimate": error / abs(J) if J else None,
+        "state_error_estimate": xerror,
+        "estimate": how,
         "observed_order": cost_order,
         "order_verdict": cost_verdict,
         "state_order": state_order,

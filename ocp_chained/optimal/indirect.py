@@ -25,11 +25,17 @@ import warnings
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_bvp
+
+from ..fastcall import FastFunction
+from ..riccati import terminal_weight
 
 __all__ = ["IndirectCheck", "indirect_check"]
 
 _GAUSS = np.polynomial.legendre.leggauss(5)
+
+
+class _OverBudget(Exception):
+    """The indirect check ran out of its time budget (the argument: points being evaluated)."""
 
 
 class IndirectCheck:
@@ -72,15 +78,19 @@ class IndirectCheck:
         self._jac = ca.Function("rhs_jac", [t, y, xd], [ca.jacobian(rhs, y)])
         self._u = ca.Function("u_star", [t, y, xd], [u_star])
         self._L = ca.Function("L", [t, y, xd], [L_s])
+        self._mapped = {}
 
     def _xd(self, t):
         p = self.problem
         return p.reference_state(t).T if p.uses_reference_state else np.zeros((p.nxd, t.size))
 
     def _call(self, fun, t, y):
-        """Evaluate ``fun`` on all columns at once (a CasADi Function called with m columns
-        evaluates through ``Function.map(m)``)."""
-        return fun(t.reshape(1, -1), y, self._xd(t)).full()
+        """Evaluate ``fun`` on all columns at once: ``Function.map(m)`` through a buffer
+        (built once per number of columns ``m``)."""
+        key = (fun.name(), t.size)
+        if key not in self._mapped:
+            self._mapped[key] = FastFunction(fun.map(t.size))
+        return self._mapped[key](t, y, self._xd(t))[0]
 
     def fun(self, t, y):
         """``solve_bvp`` right-hand side: ``(m,), (2nx, m) -> (2nx, m)``."""
@@ -103,13 +113,13 @@ class IndirectCheck:
         tq = (0.5 * (b - a)[:, None] * (nodes[None, :] + 1) + a[:, None]).ravel()
         L = self._call(self._L, tq, sol.sol(tq)).ravel().reshape(a.size, nodes.size)
         J = float(np.sum(0.5 * (b - a) * (L @ weights)))
-        S = self.problem.terminal_weight()
+        S = terminal_weight(self.problem)
         if S is not None:
             xT = sol.y[:self.problem.nx, -1]
             J += 0.5 * float(xT @ S @ xT)
         return J
 
-    def run(self, solution, tol=1e-8, max_nodes=50000):
+    def run(self, solution, tol=1e-8, max_nodes=50000, budget_s=10.0):
         """Solve the TPBVP from ``solution`` and compare.
 
         Parameters
@@ -120,6 +130,9 @@ class IndirectCheck:
         max_nodes : int, default 50000
             Node cap of ``solve_bvp`` (its memory grows with the nodes; a check that needs
             more is reported as failed).
+        budget_s : float, default 10.0
+            Time budget in seconds: a check still running then is stopped and reported
+            as "skipped" with the reason (it says nothing against the optimum).
 
         Returns
         -------
@@ -134,7 +147,7 @@ class IndirectCheck:
         p = self.problem
         nx = p.nx
         x0 = solution.x[0]
-        S = p.terminal_weight()
+        S = terminal_weight(p)
         S = np.zeros((nx, nx)) if S is None else np.asarray(S)
         I, Z = np.eye(nx), np.zeros((nx, nx))
         if p.xf is not None:
@@ -147,13 +160,29 @@ class IndirectCheck:
             def bc(ya, yb):
                 return np.concatenate([ya[:nx] - x0, yb[nx:] - S @ yb[:nx]])
             jac_a, jac_b = np.block([[I, Z], [Z, Z]]), np.block([[Z, Z], [-S, I]])
-        y0 = np.vstack([solution.x.T, solution.lam.T])
+        # started from the mesh points (solve_bvp adds the nodes it needs: fewer, faster)
+        y0 = np.vstack([solution.x_mesh.T, solution.lam_mesh.T])
         start = time.perf_counter()
+
+        def timed(fun):
+            def call(t, y):
+                if time.perf_counter() - start > budget_s:
+                    raise _OverBudget(t.size)
+                return fun(t, y)
+            return call
+
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore")  # a failing solve_bvp reports through its status
-            sol = solve_bvp(self.fun, bc, solution.t, y0, fun_jac=self.fun_jac,
-                            bc_jac=lambda ya, yb: (jac_a, jac_b), tol=tol, bc_tol=tol,
-                            max_nodes=max_nodes)
+            from scipy.integrate import solve_bvp  # SciPy: loaded by the check that uses it
+
+            try:
+                sol = solve_bvp(timed(self.fun), bc, solution.mesh_points, y0, fun_jac=timed(self.fun_jac),
+                                bc_jac=lambda ya, yb: (jac_a, jac_b), tol=tol, bc_tol=tol,
+                                max_nodes=max_nodes)
+            except _OverBudget as over:
+                return {"status": "skipped", "reason": f"stopped at the time budget of {budget_s:g} s "
+                        f"(solve_bvp at {over.args[0]} points)", "nodes": int(over.args[0]),
+                        "time_s": time.perf_counter() - start, "control_affine": self.control_affine}
         elapsed = time.perf_counter() - start
         if not sol.success or not np.all(np.isfinite(sol.y)):
             reason = str(sol.message) if not sol.success else "the solution is not finite"

@@ -27,7 +27,7 @@ def ucc_for_report(problem):
     return ucc_report(problem, window=window, num=201)
 
 
-def report(comparison, out_dir, progress=None, timestamp=None):
+def report(comparison, out_dir, progress=None, timestamp=None, ucc=None):
     """Write the report of ``comparison`` into ``out_dir``.
 
     Parameters
@@ -40,6 +40,9 @@ def report(comparison, out_dir, progress=None, timestamp=None):
         Called with a one-line message per stage.
     timestamp : str, optional
         The text of the marked timestamp line (default: now, UTC, ISO 8601).
+    ucc : GramianReport, optional
+        :func:`ucc_for_report` of the problem, if already computed (e.g. alongside the
+        comparison, as the command line does).
 
     Returns
     -------
@@ -50,8 +53,9 @@ def report(comparison, out_dir, progress=None, timestamp=None):
         return sampled_report(comparison, out_dir, progress, timestamp)
     say = progress or (lambda msg: None)
     comp = comparison
-    say("controllability report of the nominal linear system")
-    ucc = ucc_for_report(comp.problem)
+    if ucc is None:
+        say("controllability report of the nominal linear system")
+        ucc = ucc_for_report(comp.problem)
     say("figures")
     eigen = riccati_eigenvalues(comp)
     figures = build_figures(comp, eigen, ucc)

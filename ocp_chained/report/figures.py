@@ -20,6 +20,7 @@ from matplotlib.figure import Figure as _MplFigure
 from ..analysis import running_cost_history
 from ..models.second_order import ppr_lbar
 from .physical import physical_path
+from .render import render_all, thin
 
 DPI = 110
 OPT_STYLE = {"color": "black", "lw": 2.2, "alpha": 0.55, "label": "optimum"}
@@ -65,12 +66,17 @@ def _colors(names):
     return {name: cycle[i % len(cycle)] for i, name in enumerate(names)}
 
 
+def _pixels(ax):
+    """About the width of the axes in pixels (what a line can show)."""
+    return max(100, int(ax.figure.get_figwidth() * DPI))
+
+
 def _law_lines(ax, comp, get, colors, optimum=None):
     if optimum is not None:
-        ax.plot(*optimum, **OPT_STYLE)
+        ax.plot(*thin(*optimum, _pixels(ax)), **OPT_STYLE)
     for name, res in comp.laws.items():
         t, y = get(res)
-        ax.plot(t, y, color=colors[name], lw=1.2, label=name)
+        ax.plot(*thin(t, y, _pixels(ax)), color=colors[name], lw=1.2, label=name)
 
 
 def errors_figure(comp, colors, render=_png):
@@ -114,7 +120,8 @@ def residue_figure(comp, colors, render=_png):
     fig, ax = _subplots(figsize=(9, 3.6))
     for name, res in comp.laws.items():
         e2 = np.sum(res.residue ** 2, axis=1)
-        ax.semilogy(res.trajectory.t, np.maximum(e2, 1e-30), color=colors[name], lw=1.2, label=name)
+        ax.semilogy(*thin(res.trajectory.t, np.maximum(e2, 1e-30), _pixels(ax)), color=colors[name], lw=1.2,
+                    label=name)
     return _finish(fig, ax, "t", "||E(t)||²", "Optimality residue with λ = P(t) x", log=True, render=render)
 
 
@@ -213,7 +220,7 @@ def observer_figure(comp, colors, render=_png):
             continue
         tr = res.trajectory
         err = np.linalg.norm(tr.x[:, 1:] - tr.xhat, axis=1)
-        ax.semilogy(tr.t, np.maximum(err, 1e-30), color=colors[name], lw=1.2, label=name)
+        ax.semilogy(*thin(tr.t, np.maximum(err, 1e-30), _pixels(ax)), color=colors[name], lw=1.2, label=name)
     return _finish(fig, ax, "t", "||z - ẑ||", "Observer estimation error", log=True, render=render)
 
 
@@ -228,13 +235,15 @@ def _ppr_lbar(problem):
     return ppr_lbar(**problem.physical.params)
 
 
-def build_figures(comp, eigen, ucc=None):
-    """All figures of a comparison, in report order.
+def build_figures(comp, eigen, ucc=None, workers=None):
+    """All figures of a comparison, in report order, drawn by ``workers`` processes
+    (:func:`~ocp_chained.report.render.render_all`; the PNGs are the same for any number).
 
     ``eigen`` is ``(t, eigenvalues of P(t))`` on the horizon (:func:`riccati_eigenvalues`).
     """
-    return [Figure(key, title, caption, source, draw(_png))
-            for key, title, caption, source, draw in figure_specs(comp, eigen, ucc)]
+    specs = figure_specs(comp, eigen, ucc)
+    pngs = render_all([lambda draw=draw: draw(_png) for *_, draw in specs], workers)
+    return [Figure(key, title, caption, source, png) for (key, title, caption, source, _), png in zip(specs, pngs)]
 
 
 def figure_specs(comp, eigen, ucc=None):

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..analysis import cost_split
 from ..references import cited, format_reference
+from ..riccati import terminal_weight
 
 CSS = """
 body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;max-width:1040px;margin:2em auto;
@@ -85,7 +86,7 @@ def problem_section(comp):
             ("horizon", f"[{_fmt(p.t0)}, {_fmt(p.tf)}]"), ("x(t0)", _vector(p.x0)),
             ("x(tf)", "free" if p.xf is None else _vector(p.xf)),
             ("Q", _matrix(p.Q)), ("R", _matrix(p.R)),
-            ("terminal weight S", "none" if p.terminal_weight() is None else _matrix(p.terminal_weight()))]
+            ("terminal weight S", "none" if terminal_weight(p) is None else _matrix(terminal_weight(p)))]
     if p.is_tracking:
         rows[1:1] = [("tracking error", html.escape(p.error)),
                      ("reference u_d(t)", "; ".join(f"<code>{html.escape(e)}</code>"
@@ -120,7 +121,8 @@ def optimum_section(comp):
     text = ("The reference optimum is the direct-collocation solution of the problem, solved by "
             "Ipopt with exact derivatives. Its certificate: the costates recovered from the "
             "collocation multipliers satisfy Pontryagin's conditions to the residuals below; the "
-            "cost is re-computed on a refined mesh; the state-costate boundary-value problem is "
+            "cost is re-computed on meshes of merged intervals (N/2, N/4), which estimates the "
+            "error of J* by Richardson extrapolation; the state-costate boundary-value problem is "
             "solved independently (scipy <code>solve_bvp</code>) from it.")
     return (f'<section id="optimum"><h2>The optimum and its certificate</h2><p>{text}</p>'
             + _table(["item", "value"], rows, left=2) + "</section>")

@@ -1,0 +1,50 @@
+"""CasADi Functions called from numpy without conversions: a FunctionBuffer behind ``__call__``.
+
+Calling a CasADi Function from Python converts every argument to a DM and every result back
+(``DM.full`` goes through a Python list): tens of microseconds for a small law, and most of
+the time for large mapped evaluations. :class:`FastFunction` binds numpy arrays to a
+:meth:`casadi.Function.buffer` once; a call copies the arguments in, evaluates, and copies
+the (densified) results out. One instance is not thread-safe (its arrays are shared).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["FastFunction"]
+
+
+class FastFunction:
+    """``fn`` evaluated through a buffer; results are dense numpy arrays of ``fn``'s shapes.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+    """
+
+    def __init__(self, fn):
+        ins = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
+        outs = fn.call(ins)
+        dense = ca.Function(fn.name() + "_dense", ins, [ca.densify(o) for o in outs])
+        self.fn = fn
+        self._shapes = [(fn.size1_out(i), fn.size2_out(i)) for i in range(fn.n_out())]
+        self._in_nnz = [fn.nnz_in(i) for i in range(fn.n_in())]
+        self._dense_in = [fn.sparsity_in(i).is_dense() for i in range(fn.n_in())]
+        self._args = [np.zeros(n) for n in self._in_nnz]
+        self._res = [np.zeros(r * c) for r, c in self._shapes]
+        self._buffer, self._eval = dense.buffer()
+        for i, a in enumerate(self._args):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(self._res):
+            self._buffer.set_res(i, memoryview(r))
+
+    def __call__(self, *args):
+        """The results for ``args`` (numbers or arrays, column-major like CasADi), as a tuple
+        of arrays shaped like ``fn``'s outputs."""
+        for i, (a, dense) in enumerate(zip(args, self._dense_in)):
+            if dense:
+                self._args[i][:] = np.ravel(a, order="F")
+            else:
+                self._args[i][:] = ca.DM(self.fn.sparsity_in(i), ca.DM(a)).nonzeros()
+        self._eval()
+        return tuple(r.reshape(shape, order="F").copy() for r, shape in zip(self._res, self._shapes))

@@ -1,0 +1,156 @@
+"""The collocation NLP's derivatives assembled from its intervals' own (SX) derivatives.
+
+CasADi differentiates the NLP's MX graph (one mapped interval Function plus the terminal
+terms) as a whole; for the Jacobian of the constraints and the Hessian of the Lagrangian
+that costs more than the sum of its parts. Here each part is differentiated once, in SX:
+
+* per interval ``k``, with its variables ``z_k = (x_k0, w_k[, tf])`` (the start state is
+  the previous interval's end state, or the parameter ``x0`` for ``k = 0``): the Jacobian
+  of its defects and path constraints, the gradient of its cost quadrature, and the upper
+  triangle of the Hessian of ``sigma q_k + lambda_k' g_k + mu_k' path_k``, each as the
+  vector of its structural nonzeros, evaluated on all intervals by one ``map(N)``;
+* the terminal part (final-state constraints, ``h(T, x(T))``, the terminal cost) at
+  ``z_T = (x(T)[, tf])``.
+
+The values are scattered into the global sparse matrices by one constant sparse matrix
+(entries that two parts share, e.g. an interval's end state in its Hessian and in the next
+one's, are summed). The three Functions have the signatures ``nlpsol`` expects for its
+``grad_f``, ``jac_g`` and ``hess_lag`` options.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["assembled_derivatives"]
+
+
+class _Scatter:
+    """Triplets ``(row, col, value index)`` -> one sparse MX from a vector of values."""
+
+    def __init__(self, nrow, ncol):
+        self.nrow, self.ncol = nrow, ncol
+        self.rows, self.cols, self.vals = [], [], []
+
+    def add(self, rows, cols, vals):
+        keep = (rows >= 0) & (cols >= 0)
+        self.rows.append(rows[keep])
+        self.cols.append(cols[keep])
+        self.vals.append(vals[keep])
+
+    def matrix(self, values, n_values, upper=False, dense=False):
+        rows, cols, vals = (np.concatenate(a) if a else np.zeros(0, int) for a in (self.rows, self.cols, self.vals))
+        if upper:
+            rows, cols = np.minimum(rows, cols), np.maximum(rows, cols)
+        key = cols * self.nrow + rows  # column-major: the order of a sparsity's nonzeros
+        unique, where = np.unique(key, return_inverse=True)
+        sp = ca.Sparsity.triplet(self.nrow, self.ncol, (unique % self.nrow).tolist(),
+                                 (unique // self.nrow).tolist())
+        A = ca.DM.triplet(where.tolist(), vals.tolist(), [1.0] * len(vals), len(unique), n_values)
+        out = ca.MX(sp, ca.mtimes(A, values))
+        return ca.densify(out) if dense else out
+
+
+def _nonzeros(M):
+    """The structural nonzeros of an SX matrix as a column, with their (row, col)."""
+    sp = M.sparsity()
+    rows, cols = np.array(sp.get_triplet()[0], int), np.array(sp.get_triplet()[1], int)
+    return ca.vertcat(*M.nonzeros()) if M.nnz() else ca.SX(0, 1), rows, cols
+
+
+def assembled_derivatives(coll, graph):
+    """``{"grad_f", "jac_g", "hess_lag"}`` Functions of the NLP of ``coll``.
+
+    Parameters
+    ----------
+    coll : Collocation
+        Being built: its problem, scheme, mesh and layout.
+    graph : dict
+        The NLP's MX graph pieces (``x``, ``p``, ``f``, ``g``, ``W``, ``XS``, ``XD``,
+        ``tf``, ``XT``) from :meth:`Collocation._build_nlp`.
+    """
+    p, N, nw = coll.problem, coll.N, coll._nw
+    nx, d = p.nx, coll.scheme.degree
+    free = p.free_time
+    F = coll._interval_function()
+    end = np.array(coll._end_rows(), int)
+    fixed = np.flatnonzero(coll._fixed)
+    ng, npi, nh, nfix = coll._ng, coll._npath * d, coll._nh, fixed.size
+    nV = nw * N + (1 if free else 0)
+    nG = ng * N + nfix + nh + npi * N
+    path0 = ng * N + nfix + nh
+    itf = nV - 1
+
+    # -- one interval, in SX -----------------------------------------------------------
+    xs, w, tf = ca.SX.sym("xs", nx), ca.SX.sym("w", nw), ca.SX.sym("tf")
+    sk, dsk, xd = ca.SX.sym("s"), ca.SX.sym("ds"), ca.SX.sym("xd", p.nxd * d)
+    span = tf - p.t0
+    g, q, path = F(xs, w, p.t0 + span * sk, span * dsk, xd)
+    z = ca.vertcat(xs, w, tf) if free else ca.vertcat(xs, w)
+    lam, mu, sigma = ca.SX.sym("lam", ng), ca.SX.sym("mu", npi), ca.SX.sym("sigma")
+    jac_nz, jr, jc = _nonzeros(ca.jacobian(ca.vertcat(g, path), z))
+    grad_nz, gr, _ = _nonzeros(ca.gradient(q, z))
+    hess_nz, hr, hc = _nonzeros(ca.triu(ca.hessian(sigma * q + ca.dot(lam, g) + ca.dot(mu, path), z)[0]))
+    args = [xs, w, tf, sk, dsk, xd]
+    first = ca.Function("interval_first_derivatives", args, [jac_nz, grad_nz])
+    second = ca.Function("interval_hessian", args + [sigma, lam, mu], [hess_nz])
+
+    # local variable -> global column, per interval (-1: the parameter x0 of interval 0)
+    k = np.arange(N)[:, None]
+    cols_xs = np.where(k > 0, (k - 1) * nw + end[None, :], -1)
+    cols = np.hstack([cols_xs, k * nw + np.arange(nw)[None, :]] + ([np.full((N, 1), itf)] if free else []))
+    rows = np.where(np.arange(ng + npi)[None, :] < ng, k * ng + np.arange(ng + npi)[None, :],
+                    path0 + k * npi + np.arange(ng + npi)[None, :] - ng)
+
+    # -- the terminal part, in SX ------------------------------------------------------
+    xT = ca.SX.sym("xT", nx)
+    nu = ca.SX.sym("nu", nh)
+    phi = coll._terminal_cost(tf, xT)
+    phi = ca.SX(phi) if not isinstance(phi, ca.SX) else phi
+    hT = p.terminal_constraints(tf, xT) if nh else ca.SX(0, 1)
+    zT = ca.vertcat(xT, tf) if free else xT
+    tjac_nz, tjr, tjc = _nonzeros(ca.jacobian(ca.vertcat(xT[fixed.tolist()] if nfix else ca.SX(0, 1), hT), zT))
+    tgrad_nz, tgr, _ = _nonzeros(ca.gradient(phi, zT))
+    thess_nz, thr, thc = _nonzeros(ca.triu(ca.hessian(sigma * phi + ca.dot(nu, hT), zT)[0]))
+    terminal_first = ca.Function("terminal_first_derivatives", [xT, tf], [tjac_nz, tgrad_nz])
+    terminal_second = ca.Function("terminal_hessian", [xT, tf, sigma, nu], [thess_nz])
+    colT = np.concatenate([(N - 1) * nw + end] + ([np.array([itf])] if free else []))
+    rowT = ng * N + np.arange(nfix + nh)
+
+    # -- the NLP's symbols ---------------------------------------------------------------
+    V, P = graph["x"], graph["p"]
+    sigma_in, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", nG)
+    LAM = ca.reshape(lam_g[:ng * N], ng, N)
+    MU = ca.reshape(lam_g[path0:path0 + npi * N], npi, N) if npi else ca.MX(0, N)
+    NU = lam_g[ng * N + nfix:ng * N + nfix + nh]
+    TF = graph["tf"] if free else p.tf
+    s = coll._s
+    at = [graph["XS"], graph["W"], TF, ca.DM(s[:-1]).T, ca.DM(np.diff(s)).T, graph["XD"]]
+    J_all, G_all = first.map(N)(*at)
+    H_all = second.map(N)(*at, sigma_in, LAM, MU)
+    tJ, tG = terminal_first(graph["XT"], TF)
+    tH = terminal_second(graph["XT"], TF, sigma_in, NU)
+
+    def scatter(nrow, ncol, local_rc, terminal_rc, values, upper=False, dense=False):
+        """One sparse matrix from the intervals' nonzeros (``(N, nloc)`` rows and columns),
+        then the terminal part's, in the order of ``values``."""
+        (r, c), (tr, tc) = local_rc, terminal_rc
+        n_local = r.size
+        S = _Scatter(nrow, ncol)
+        S.add(r.ravel(), c.ravel(), np.arange(n_local))
+        S.add(tr, tc, n_local + np.arange(tr.size))
+        return S.matrix(values, n_local + tr.size, upper=upper, dense=dense)
+
+    # global (row, col) of every interval's nonzeros: rows[k, local row], cols[k, local col]
+    jac = scatter(nG, nV, (rows[:, jr], cols[:, jc]), (rowT[tjr], colT[tjc]),
+                  ca.vertcat(ca.vec(J_all), tJ))
+    grad = scatter(nV, 1, (cols[:, gr], np.zeros((N, gr.size), int)), (colT[tgr], np.zeros(tgr.size, int)),
+                   ca.vertcat(ca.vec(G_all), tG), dense=True)
+    hess = scatter(nV, nV, (cols[:, hr], cols[:, hc]), (colT[thr], colT[thc]),
+                   ca.vertcat(ca.vec(H_all), tH), upper=True)
+    return {
+        "grad_f": ca.Function("nlp_grad_f", [V, P], [graph["f"], grad], ["x", "p"], ["f", "grad_f_x"]),
+        "jac_g": ca.Function("nlp_jac_g", [V, P], [graph["g"], jac], ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("nlp_hess_l", [V, P, sigma_in, lam_g], [hess],
+                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+    }

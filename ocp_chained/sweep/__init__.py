@@ -1,0 +1,329 @@
+"""Sweeps: one problem over a grid of initial states, parameters or horizons.
+
+:func:`sweep` validates the whole grid first (every point's problem, the laws, the folder,
+the executor), then runs the points in chunks on a local process pool or a Dask cluster
+(:mod:`~ocp_chained.sweep.executors`), each worker building the NLP and the laws once per
+distinct problem and warm-starting each optimum from the chunk's previous point
+(:mod:`~ocp_chained.sweep.runner`); finished chunks are written as they arrive and the
+folder is assembled at the end (:mod:`~ocp_chained.sweep.store`). The folder format
+(``sweep.json``, ``sweep.csv``, ``sweep.npz``) is in docs/design.md ("Sweep folders").
+"""
+from __future__ import annotations
+
+import csv
+import datetime
+import json
+import math
+import platform
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from .runner import LAW_FIELDS, OPTIMAL_FIELDS, run_chunk
+from .spec import MAX_POINTS, make_grid, parse_key, point_overrides
+from .store import SWEEP_CSV, SWEEP_JSON, SWEEP_NPZ, SweepFolder
+
+__all__ = ["sweep", "Sweep", "MAX_POINTS", "chunk_size_for"]
+
+LAW_POINTS = 2001
+"""Points of each law's output grid, as ``compare``'s default (its metrics equal compare's)."""
+
+_DESCRIPTIONS = {
+    "point": "index of the point in the grid (row-major for a product, last key fastest)",
+    "optimal.status": "optimum status: optimal / mesh_unresolved / check_failed / an Ipopt status / error",
+    "optimal.cost": "J*, the optimal cost (problem units)",
+    "optimal.iterations": "Ipopt iterations of the reported solve",
+    "optimal.warm_start": "point the solve was warm-started from (-1: cold start)",
+    "optimal.mesh_error": "mesh error estimate (relative state error between collocation points)",
+    "optimal.hamiltonian_spread": "PMP certificate: spread of the Hamiltonian along the solution",
+    "optimal.stationarity_max": "PMP certificate: max |dH/du|",
+    "optimal.costate_residual_max": "PMP certificate: max |lam' + dH/dx|",
+    "optimal.solve_time_s": "Ipopt wall time of the reported solve, s (timing: not reproducible)",
+    "status": "closed-loop status: ok / diverged / singular / failed / not applicable / error",
+    "status_time": "time of divergence or singularity (empty otherwise), problem time units",
+    "cost": "the law's cost J (problem units)",
+    "gap": "J / J* - 1 (empty without the optimum)",
+    "residue_l2": "integral of |E(t)|^2 dt, the generic optimality residue",
+    "residue_max": "max_t |E(t)|^2",
+    "final_error": "|x(tf) - target|",
+    "rate": "fitted exponential convergence rate of |x| on the second half, 1/time",
+    "peak_input": "max_t |u(t)|",
+    "error": "why a part of the point could not be computed (empty when everything ran)",
+}
+
+
+def chunk_size_for(n_points):
+    """The default chunk size: a function of the number of points only (never of the workers),
+    so that the warm-start neighbours, and hence the rows, do not depend on the executor."""
+    return max(1, min(64, math.ceil(n_points / 16)))
+
+
+def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None, combine="product",
+          out=None, resume=False, keep_trajectories=False, progress=None, solver="default",
+          checks=False, scheduler=None, chunk_size=None, **unknown):
+    """Run ``problem`` over a grid of key values: the optimum and each law at every point.
+
+    Parameters
+    ----------
+    problem : Problem, str or path-like
+        The problem (a built-in name or a file is loaded with :func:`~ocp_chained.load_problem`).
+    over : dict
+        Swept key -> values: a list, or a SPEC string (``linspace(a,b,n)``, ``logspace(a,b,n)``,
+        ``random(n, seed=S, low=a, high=b)``, ``lhs(n, seed=S, low=a, high=b)``, a JSON list;
+        its grammar: sweep/spec.py). A key is any dotted key ``--set`` accepts, or one
+        component such as ``"boundary.x0[2]"``.
+    laws : list of str, optional
+        Laws to run at every point (default: every law that applies; ``[]``: none).
+    optimum : bool, default True
+        Solve the optimum at every point (the laws' gaps need it).
+    executor : {"local", "dask"}, optional
+        A local process pool (default) or Dask (``scheduler``, or a new LocalCluster).
+    workers : int, optional
+        Worker processes of the pool or LocalCluster (default: the number of cores).
+    combine : {"product", "zip"}, default "product"
+        The product grid of the keys (row-major, last key fastest) or their zip.
+    out : path-like, optional
+        The sweep folder (default: a new temporary folder, ``Sweep.path``).
+    resume : bool, default False
+        Continue the sweep the folder holds (the same sweep: else ``ValueError`` saying
+        what differs); a finished sweep is not recomputed.
+    keep_trajectories : bool, default False
+        Also store every point's optimal and closed-loop ``t``, ``x``, ``u`` in ``sweep.npz``.
+    progress : {None, "auto", "bar", "lines"} or callable, optional
+        Progress on stderr (``"auto"``: a bar on a terminal, lines otherwise), or a
+        callable ``progress(done, total)``; default none.
+    solver : str, default "default"
+        Solver preset of the optimum.
+    checks : bool, default False
+        Certify each optimum with the mesh-convergence and indirect checks (slow: each
+        point is then a cold :func:`~ocp_chained.solve_optimal`).
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:8786``); implies ``executor="dask"``.
+    chunk_size : int, optional
+        Points per task (default :func:`chunk_size_for`); warm starts run within a chunk.
+
+    Returns
+    -------
+    Sweep
+
+    Raises
+    ------
+    TypeError
+        An unknown keyword argument (named, with the accepted ones).
+    ValueError
+        Before any work, naming the field: an unknown or invalid key, a SPEC that does not
+        parse, an empty or too large grid, a point whose problem is invalid (key and
+        value), an unknown law, an unusable folder, an unreachable scheduler.
+    """
+    if unknown:
+        raise TypeError(f"sweep() got unknown keyword argument(s) {', '.join(sorted(unknown))}; it takes "
+                        "laws, optimum, executor, workers, combine, out, resume, keep_trajectories, "
+                        "progress, solver, checks, scheduler, chunk_size")
+    from ..laws import applicable_laws, check_problem_laws, law_factory
+    from ..presets import load_preset
+    from ..problem import Problem, load_problem
+    from .executors import make_executor
+    from .progress import Progress
+
+    if not isinstance(problem, Problem):
+        problem = load_problem(problem)
+    if problem.simulation["integrator"] == "fixed":
+        raise ValueError(f"problem {problem.name!r}: sweeps of sampled-data problems "
+                         "([simulation] integrator = \"fixed\") are not supported")
+    names = list(applicable_laws(problem) if laws is None else laws)
+    for name in names:
+        law_factory(name)  # "--laws: unknown law ..."
+    if len(set(names)) != len(names):
+        raise ValueError(f"--laws: a law is given twice in {names}")
+    check_problem_laws(problem)
+    if not optimum and not names:
+        raise ValueError("--laws: nothing to compute (no laws, and the optimum is off)")
+    load_preset(solver)
+    grid = make_grid(over, combine)
+    n = grid.size
+    size = chunk_size_for(n) if chunk_size is None else chunk_size
+    if not isinstance(size, int) or isinstance(size, bool) or size < 1:
+        raise ValueError(f"--chunk-size: expected a whole number >= 1, got {chunk_size!r}")
+    columns = (["point"] + grid.columns
+               + ([f"optimal.{f}" for f in OPTIMAL_FIELDS] if optimum else [])
+               + [f"{name}.{f}" for name in names for f in LAW_FIELDS] + ["error"])
+    meta = {"kind": "ocp-chained sweep", "format": 1, "problem": problem.name,
+            "problem_data": json.loads(problem.to_json()),
+            "over": [{"key": a.key, "spec": a.spec, "values": a.values} for a in grid.axes],
+            "combine": combine, "laws": names, "optimum": bool(optimum),
+            "solver": solver if isinstance(solver, str) else str(solver), "checks": bool(checks),
+            "n_points": n, "points_done": 0, "complete": False,
+            "columns": {c: _describe(c) for c in columns}, "versions": _versions(),
+            "run_id": uuid.uuid4().hex, "started": datetime.datetime.now(datetime.timezone.utc).isoformat(),
+            "elapsed_s": 0.0, "executor": None, "workers": None, "chunk_size": size,
+            "law_points": LAW_POINTS, "keep_trajectories": bool(keep_trajectories)}
+    out = Path(tempfile.mkdtemp(prefix="ocp-sweep-")) if out is None else Path(out)
+    start = time.perf_counter()
+    folder = SweepFolder(out, meta, resume, expected_bytes=n * len(columns) * 40)
+    if folder.finished:
+        folder.close()
+        return Sweep(out, folder.meta, computed=0, elapsed=time.perf_counter() - start)
+    run = None
+    try:
+        x0s = np.full((n, problem.nx), np.nan)
+        _validate(problem, grid, x0s, first_of_each_problem=True)  # the quick errors first
+        run = make_executor(executor, workers, scheduler)
+        _validate(problem, grid, x0s)
+        meta.update(executor=run.name, workers=run.workers)
+        done = folder.done()
+        folder.start()
+        chunks = [k for k in range(math.ceil(n / size)) if k not in done]
+        finished = n - sum(min(size, n - k * size) for k in chunks)
+        bar = Progress(n, finished, progress)
+        spec = {"data": problem.source_data, "name": problem.name, "source": problem.source}
+        settings = {"problem": spec, "laws": names, "optimum": bool(optimum), "solver": meta["solver"],
+                    "checks": bool(checks), "n_points": LAW_POINTS, "keep_trajectories": bool(keep_trajectories)}
+        tasks = (_task(settings, grid, k, size, x0s, problem) for k in chunks)
+        computed = 0
+        try:
+            for result in run.run(run_chunk, tasks):
+                for row in result["rows"]:
+                    row.update(zip(grid.columns, grid.row_values(row["point"])))
+                if folder.write_part(result, columns):
+                    computed += len(result["rows"])
+                    bar.update(len(result["rows"]))
+        finally:
+            bar.close()
+        meta.update(points_done=n, complete=True, elapsed_s=time.perf_counter() - start)
+        folder.finish(columns, meta)
+    except BaseException:
+        folder.close()
+        raise
+    finally:
+        if run is not None:
+            run.close()
+    return Sweep(out, meta, computed=computed, elapsed=time.perf_counter() - start)
+
+
+def _task(settings, grid, chunk, size, x0s, problem):
+    points = []
+    for i in range(chunk * size, min((chunk + 1) * size, grid.size)):
+        structural, initial = point_overrides(grid, i, problem.source_data)
+        points.append({"point": i, "structural": structural, "initial": initial, "x0": x0s[i].tolist()})
+    return {**settings, "chunk": chunk, "points": points}
+
+
+def _validate(problem, grid, x0s, first_of_each_problem=False):
+    """Validate every point's problem before any work, filling its initial state into the
+    rows of ``x0s`` that are still NaN; with ``first_of_each_problem`` only the first point
+    of each distinct problem (initial state aside), which finds most bad values at once.
+
+    Raises
+    ------
+    ValueError
+        ``"--over KEY=VALUE: ..."`` naming the swept key (and value) the problem rejects.
+    """
+    from ..problem import ProblemError
+    seen, groups = set(), {}
+    for i in range(grid.size):
+        if not np.isnan(x0s[i, 0]):
+            continue
+        try:
+            structural, initial = point_overrides(grid, i, problem.source_data)
+            key = json.dumps(structural, sort_keys=True)
+            if first_of_each_problem:
+                if key in seen:
+                    continue
+                seen.add(key)
+            if key not in groups:  # each distinct problem validated in full once ...
+                try:
+                    groups[key] = problem.with_overrides(structural) if structural else problem
+                except ProblemError:  # (it may need the point's initial state: validated whole below)
+                    groups[key] = None
+            if groups[key] is None:
+                x0s[i] = problem.with_overrides({**structural, **initial}).x0
+            else:  # ... and each point's initial state alone (Problem.with_initial: the same checks)
+                x0s[i] = (groups[key].with_initial(initial) if initial else groups[key]).x0
+        except ProblemError as exc:
+            values = grid.values(i)
+            culprit = [(a, v) for a, v in values if exc.field.startswith(parse_key(a.key)[0])] or values
+            named = ", ".join(f"{a.key}={json.dumps(v)}" for a, v in culprit)
+            raise ValueError(f"--over {named} (point {i}): {exc}") from None
+
+
+def _describe(column):
+    if column in _DESCRIPTIONS:
+        return _DESCRIPTIONS[column]
+    head, _, field = column.rpartition(".")
+    if field in _DESCRIPTIONS and field not in ("point", "error") and column.count(".") == 1 \
+            and not column.startswith(("boundary.", "model.", "horizon.")):
+        return f"law {head}: {_DESCRIPTIONS[field]}"
+    return "swept value of this key (problem units)"
+
+
+def _versions():
+    import casadi
+
+    from .. import __version__
+    return {"ocp_chained": __version__, "casadi": casadi.__version__, "numpy": np.__version__,
+            "python": platform.python_version()}
+
+
+class Sweep:
+    """A finished sweep folder.
+
+    Attributes
+    ----------
+    path : Path
+        The folder (``sweep.json``, ``sweep.csv``, ``sweep.npz``, ``manifest.json``).
+    meta : dict
+        ``sweep.json``.
+    computed : int
+        Points computed by this call (0 for a finished sweep given ``resume``).
+    elapsed : float
+        Seconds of this call.
+    """
+
+    def __init__(self, path, meta, computed, elapsed):
+        self.path, self.meta, self.computed, self.elapsed = Path(path), meta, int(computed), float(elapsed)
+
+    @classmethod
+    def read(cls, path):
+        """The sweep in folder ``path``."""
+        meta = json.loads((Path(path) / SWEEP_JSON).read_text(encoding="utf-8"))
+        return cls(path, meta, 0, 0.0)
+
+    @property
+    def n_points(self):
+        return int(self.meta["n_points"])
+
+    def arrays(self):
+        """``sweep.npz`` as a dict of arrays (column name -> array)."""
+        with np.load(self.path / SWEEP_NPZ) as data:
+            return {k: data[k] for k in data.files}
+
+    def rows(self):
+        """The rows of ``sweep.csv`` as dicts of strings, in point order (read lazily)."""
+        with open(self.path / SWEEP_CSV, newline="", encoding="utf-8") as fh:
+            yield from csv.DictReader(fh)
+
+    def summary_lines(self):
+        """A short summary: points, optimum statuses, per law the status counts and gaps."""
+        a, m = self.arrays(), self.meta
+        lines = [f"{m['problem']}: sweep of {m['n_points']} points over "
+                 + ", ".join(o["key"] for o in m["over"])
+                 + f" ({m['combine']}); {self.computed} computed now in {self.elapsed:.1f} s"]
+        if m["optimum"]:
+            lines.append("  optimum: " + _counts(a["optimal.status"]))
+        for name in m["laws"]:
+            gap = a.get(f"{name}.gap", np.zeros(0))
+            gap = gap[np.isfinite(gap)]
+            text = f"  {name}: " + _counts(a[f"{name}.status"])
+            if gap.size:
+                text += f"; gap median {100 * np.median(gap):+.3f}%, max {100 * gap.max():+.3f}%"
+            lines.append(text)
+        lines.append("  wrote " + ", ".join(str(self.path / f) for f in (SWEEP_CSV, SWEEP_NPZ, SWEEP_JSON)))
+        return lines
+
+
+def _counts(statuses):
+    names, counts = np.unique(np.asarray(statuses, dtype=str), return_counts=True)
+    return ", ".join(f"{c} {s}" for s, c in zip(names, counts))

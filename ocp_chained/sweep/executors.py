@@ -1,0 +1,141 @@
+"""Where the chunks of a sweep run: a local process pool or a Dask cluster, one interface.
+
+Both run :func:`ocp_chained.sweep.runner.run_chunk` on task dictionaries in worker
+processes (each worker keeps its built NLPs and laws for the chunks it gets) and yield the
+results in completion order, with a bounded number of chunks in flight so that memory does
+not grow with the sweep.
+
+- :class:`LocalExecutor`: :class:`concurrent.futures.ProcessPoolExecutor` with the
+  ``spawn`` start method (no forked CasADi/Ipopt state), ``workers`` processes (default
+  :func:`os.cpu_count`).
+- :class:`DaskExecutor`: ``distributed.Client(address)`` (the connection must succeed
+  within ``timeout`` seconds, else ``ValueError`` naming the address), or without an
+  address a ``LocalCluster`` of ``workers`` single-threaded worker processes. A worker that
+  dies has its chunks resubmitted by the scheduler; the sweep folder writes each chunk once.
+  A worker process runs one chunk at a time (its cache and solvers are not shared between
+  threads), so a cluster's workers are best started with one thread each
+  (``dask worker ADDRESS --nthreads 1 --nworkers N``); they need ``ocp_chained`` installed.
+"""
+from __future__ import annotations
+
+import os
+
+__all__ = ["LocalExecutor", "DaskExecutor", "make_executor", "CONNECT_TIMEOUT"]
+
+CONNECT_TIMEOUT = 5.0
+"""Seconds to wait for a Dask scheduler before giving up (exit 2)."""
+
+
+def _window(workers):
+    return 2 * max(1, int(workers)) + 2
+
+
+class LocalExecutor:
+    """A pool of ``workers`` spawned processes (module docstring)."""
+
+    name = "local"
+
+    def __init__(self, workers=None):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        self.workers = int(workers or os.cpu_count() or 1)
+        from .runner import prime, watch_parent
+        self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                         initializer=watch_parent, initargs=(os.getpid(),))
+        for _ in range(self.workers):  # start the workers now: they import while the parent validates
+            self._pool.submit(prime)
+
+    def run(self, fn, tasks):
+        """``fn(task)`` for every task, results in completion order."""
+        from concurrent.futures import FIRST_COMPLETED, wait
+        tasks, pending = iter(tasks), set()
+        while True:
+            for task in tasks:
+                pending.add(self._pool.submit(fn, task))
+                if len(pending) >= _window(self.workers):
+                    break
+            if not pending:
+                return
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                yield future.result()
+
+    def close(self):
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor:
+    """Chunks on a Dask cluster: ``address`` (``tcp://host:port``) or a new LocalCluster."""
+
+    name = "dask"
+
+    def __init__(self, address=None, workers=None, timeout=CONNECT_TIMEOUT):
+        import logging
+
+        from distributed import Client, LocalCluster
+        self.cluster = None
+        if address:
+            try:
+                self.client = Client(address, timeout=f"{timeout}s")
+            except (OSError, TimeoutError) as exc:
+                raise ValueError(f"--scheduler {address}: cannot connect within {timeout:g} s "
+                                 f"({' '.join(str(exc).split())[:160]})") from None
+            self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        else:
+            self.workers = int(workers or os.cpu_count() or 1)
+            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                        dashboard_address=":0", silence_logs=logging.ERROR)
+            self.client = Client(self.cluster)
+        from .runner import prime
+        self._primes = [self.client.submit(prime, workers=[w], pure=False, allow_other_workers=False)
+                        for w in self.client.scheduler_info().get("workers", {})]  # imports, while validating
+
+    def run(self, fn, tasks):
+        """``fn(task)`` for every task on the cluster, results in completion order."""
+        from distributed import as_completed
+        tasks = iter(tasks)
+        first = [self._submit(fn, t) for _, t in zip(range(_window(self.workers)), tasks)]
+        if not first:
+            return
+        queue = as_completed(first)
+        for future in queue:
+            result = future.result()
+            future.release()
+            for task in tasks:
+                queue.add(self._submit(fn, task))
+                break
+            yield result
+
+    def _submit(self, fn, task):
+        return self.client.submit(fn, task, pure=False)
+
+    def close(self):
+        self._primes.clear()
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def make_executor(executor=None, workers=None, scheduler=None):
+    """The executor: ``"local"`` (default) or ``"dask"``; a ``scheduler`` address implies Dask.
+
+    Raises
+    ------
+    ValueError
+        Unknown executor, a bad worker count, or an unreachable scheduler (naming it).
+    """
+    executor = executor or ("dask" if scheduler else "local")
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
+        raise ValueError(f"--workers: expected a whole number >= 1, got {workers!r}")
+    if executor == "local":
+        if scheduler:
+            raise ValueError("--scheduler: only with --executor dask")
+        return LocalExecutor(workers)
+    if executor == "dask":
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise ValueError("--executor dask: needs the 'distributed' package "
+                             "(pip install 'ocp_chained[dask]')") from None
+        return DaskExecutor(scheduler, workers)
+    raise ValueError(f"--executor: expected 'local' or 'dask', got {executor!r}")

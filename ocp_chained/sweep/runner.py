@@ -1,0 +1,325 @@
+"""The work of one chunk of sweep points, run in a worker process (local pool or Dask).
+
+Per point it does what ``ocp-chained compare`` and ``solve`` do for that point's problem,
+with the same functions (``solve_riccati``, ``make_problem_law``, ``undefined_law``,
+``Simulator.run``, ``analysis.residue_function``, ``law_metrics``, ``run_status``,
+``Collocation.solve``), so its numbers equal theirs; what it saves is building:
+
+- **Groups.** Points whose swept keys differ only in the initial state (``boundary.x0``,
+  its components, ``model_x0``, ``physical_x0``) share one *group* problem; the point's
+  problem is the group problem with its ``x0`` replaced by the validated point problem's
+  (the parent validated every point's full problem, and consumers read the initial state
+  only through ``Problem.x0``). Keys that change the model or horizon make one group per
+  distinct value.
+- **The one process-local cache** (:data:`_GROUPS`, keyed by a SHA-256 of the group
+  problem's data and the sweep settings, at most :data:`MAX_GROUPS` entries): per group
+  the Riccati solution, the collocation NLP (``x0`` is an NLP parameter) and each law with
+  its Simulator and residue Function. A cached object is one that a fresh build would make
+  identically, so the cache cannot change a result: a law is reused across initial states
+  only after the builds for two different ``x0`` serialise to the same CasADi Functions
+  and observer start (laws whose observer or gains use ``x0``, e.g. the LTV observer of
+  ``ofso``, are rebuilt per point).
+- **Warm starts.** Within a chunk, each optimum starts from the previous point of the
+  chunk (same group, converged): a primal-dual warm start of the same NLP. Chunks are
+  fixed by point index, so the neighbour does not depend on which worker runs what. A
+  warm start that does not converge is retried cold. With ``checks`` or a preset that
+  refines the mesh, each point is a plain :func:`~ocp_chained.solve_optimal` (cold).
+- **No batched simulation.** A CasADi ``map`` of the closed-loop integrator over many
+  initial states costs the same per state as one call (CVODES does the same steps; 3 ms
+  of the about 15 ms a point of ``car_tracking``/``sfso`` costs), so each point is one
+  ``Simulator.run`` on the cached simulator.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import threading
+import time
+from collections import OrderedDict
+
+import numpy as np
+
+__all__ = ["run_chunk", "prime", "watch_parent", "group_key", "LAW_FIELDS", "OPTIMAL_FIELDS", "MAX_GROUPS"]
+
+MAX_GROUPS = 8
+"""Groups (distinct problems) a worker keeps built; the least recently used is dropped."""
+
+OPTIMAL_FIELDS = ("status", "cost", "iterations", "warm_start", "mesh_error", "hamiltonian_spread",
+                  "stationarity_max", "costate_residual_max", "solve_time_s")
+LAW_FIELDS = ("status", "status_time", "cost", "gap", "residue_l2", "residue_max", "final_error",
+              "rate", "peak_input")
+
+_GROUPS = OrderedDict()
+_LOCK = threading.Lock()
+
+
+def group_key(problem_data, structural, settings):
+    """SHA-256 naming a group: the base problem data, its structural overrides, the settings."""
+    text = json.dumps([problem_data, structural, settings], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+class _LawSlot:
+    """One law of a group: built once and reused while it does not depend on ``x0``."""
+
+    def __init__(self, name):
+        self.name, self.shared, self.first = name, None, None  # shared: None = not known yet
+
+    def get(self, group, problem):
+        if self.shared is False:
+            return _BuiltLaw(self.name, problem, group.riccati)
+        if self.first is None:
+            self.first = _BuiltLaw(self.name, problem, group.riccati)
+            return self.first
+        if self.shared or np.array_equal(self.first.x0, problem.x0):
+            return self.first
+        other = _BuiltLaw(self.name, problem, group.riccati)
+        self.shared = other.fingerprint == self.first.fingerprint
+        return self.first if self.shared else other
+
+
+class _BuiltLaw:
+    """A law with its Simulator and residue Function, for one problem."""
+
+    def __init__(self, name, problem, riccati):
+        from ..laws import HybridLaw, make_problem_law, shared_arguments
+        from ..simulate import Simulator
+        self.x0 = problem.x0.copy()
+        self.law = make_problem_law(name, problem, **shared_arguments(name, riccati, None))
+        self.simulator = Simulator(problem, self.law)
+        self.hybrid = isinstance(self.law, HybridLaw)
+        self._residue = None
+        self.fingerprint = self._fingerprint()  # before any evaluation (it changes a serialisation)
+
+    def _fingerprint(self):
+        """SHA-256 of the law's serialised Functions, observer start and parameters."""
+        law = self.law
+        fns = [law.fn, law.singular] + ([] if law.observer is None else [law.observer.f, law.observer.estimate])
+        modes = getattr(law, "modes", None) or {}
+        fns += [modes[m] for m in sorted(modes, key=str)]
+        h = hashlib.sha256(repr(law.params).encode())
+        for f in fns:
+            h.update(b"-" if f is None else f.serialize().encode())
+        if law.observer is not None:
+            h.update(np.asarray(law.observer.x0, float).tobytes())
+        return h.hexdigest()
+
+    def residue(self, problem, traj, riccati):
+        """:func:`ocp_chained.analysis.residue`, its Functions built once for every point."""
+        if self._residue is None:
+            from ..analysis import Residue
+            self._residue = Residue(problem, self.law)
+        return self._residue(traj, riccati)
+
+
+class _Group:
+    """The built objects of one group problem (see the module docstring)."""
+
+    def __init__(self, problem, task):
+        self.problem = problem
+        self.solver = task["solver"]
+        self.laws = {name: _LawSlot(name) for name in task["laws"]}
+        self._riccati = self._collocation = None
+        self._targets = {}
+
+    def target(self, t):
+        """``problem.state_target(t)``, once per output grid (it does not depend on x0)."""
+        key = t.tobytes()
+        if key not in self._targets:
+            if len(self._targets) >= 4:
+                self._targets.pop(next(iter(self._targets)))
+            self._targets[key] = self.problem.state_target(t)
+        return self._targets[key]
+
+    @property
+    def riccati(self):
+        if self._riccati is None:
+            from ..riccati import solve_riccati
+            self._riccati = solve_riccati(self.problem)
+        return self._riccati
+
+    @property
+    def collocation(self):
+        if self._collocation is None:
+            from ..optimal import Collocation
+            from ..optimal.collocation import check_memory
+            from ..presets import resolve_settings
+            settings = resolve_settings(self.problem, self.solver)
+            N = self.problem.grid.size - 1 if self.problem.grid is not None else settings.N
+            check_memory(self.problem, settings.degree, N)
+            self._collocation = Collocation(self.problem, settings)
+        return self._collocation
+
+    def fast_optimum(self, checks):
+        """Whether the cached NLP gives :func:`solve_optimal`'s answer (no refinement, no checks)."""
+        from ..presets import resolve_settings
+        return not checks and not resolve_settings(self.problem, self.solver).refine
+
+
+def _group(task, point):
+    from ..problem import Problem
+    key = group_key(task["problem"]["data"], point["structural"],
+                    [task["solver"], task["laws"], task["checks"]])
+    if key in _GROUPS:
+        _GROUPS.move_to_end(key)
+        return _GROUPS[key]
+    spec = task["problem"]
+    base = Problem(spec["data"], name=spec["name"], source=spec["source"])
+    group = _Group(base.with_overrides({**point["structural"], **point["initial"]}), task)
+    _GROUPS[key] = group
+    while len(_GROUPS) > MAX_GROUPS:
+        _GROUPS.popitem(last=False)
+    return group
+
+
+def _at_x0(problem, x0):
+    """The point's problem: ``problem`` with its (validated) initial state ``x0``."""
+    point = copy.copy(problem)
+    point.x0 = np.asarray(x0, dtype=float)
+    return point
+
+
+def watch_parent(parent):
+    """Pool initializer: end this worker when its parent process ``parent`` is gone (a killed
+    sweep must not leave workers behind; ``--resume`` starts new ones)."""
+    import os
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="sweep-parent-watch").start()
+
+
+def prime(_=None):
+    """Import what :func:`run_chunk` needs (a worker does it while the parent validates)."""
+    from .. import analysis, compare, laws, optimal, riccati, simulate  # noqa: F401
+    return True
+
+
+def run_chunk(task):
+    """Run one chunk of points.
+
+    Parameters
+    ----------
+    task : dict
+        Built by :func:`ocp_chained.sweep.store.chunk_tasks`: ``chunk`` (index), ``points``
+        (each with ``point``, ``structural`` and ``initial`` overrides, validated ``x0``),
+        ``problem`` (``data``, ``name``, ``source``), ``laws``, ``optimum``, ``solver``,
+        ``checks``, ``n_points``, ``keep_trajectories``.
+
+    Returns
+    -------
+    dict
+        ``chunk``; ``rows``: per point a dict of ``sweep.csv`` columns (the swept values
+        excepted); ``trajectories``: name -> array (``p<point>.<part>_<t|x|u>``), empty
+        unless asked.
+    """
+    with _LOCK:  # the cache and CasADi's solvers are not shared between threads of a worker
+        return _run_chunk(task)
+
+
+def _run_chunk(task):
+    rows, arrays = [], {}
+    previous = None  # (point, group, solution) of the chunk's last converged optimum
+    for point in task["points"]:
+        row = {"point": point["point"], "error": ""}
+        try:
+            group = _group(task, point)
+            problem = _at_x0(group.problem, point["x0"])
+        except Exception as exc:  # noqa: BLE001 - one point's failure is its row's status
+            _fail(row, task, f"{type(exc).__name__}: {exc}")
+            rows.append(row)
+            continue
+        cost = None
+        if task["optimum"]:
+            sol, warm = _optimum(group, problem, task, previous)
+            _optimal_row(row, sol, warm)
+            if sol is not None and not isinstance(sol, str):
+                cost = sol.cost
+                previous = (point["point"], group, sol) if sol.converged else previous
+                if task["keep_trajectories"]:
+                    arrays.update(_arrays(point["point"], "optimal", sol))
+            elif isinstance(sol, str):
+                row["error"] = sol
+        for name in task["laws"]:
+            traj = _law_row(row, name, group, problem, cost, task)
+            if traj is not None and task["keep_trajectories"]:
+                arrays.update(_arrays(point["point"], name, traj))
+        rows.append(row)
+    return {"chunk": task["chunk"], "rows": rows, "trajectories": arrays}
+
+
+def _optimum(group, problem, task, previous):
+    """``(solution or error text, warm-start point or -1)``."""
+    from ..optimal import solve_optimal
+    try:
+        if not group.fast_optimum(task["checks"]):
+            return solve_optimal(problem, solver=task["solver"], convergence=task["checks"],
+                                 indirect=task["checks"]), -1
+        coll = group.collocation
+        if previous is not None and previous[1] is group:
+            sol = coll.solve(x0=problem.x0, warm_start=previous[2])
+            if sol.converged:
+                return sol, previous[0]
+        return coll.solve(x0=problem.x0), -1
+    except Exception as exc:  # noqa: BLE001
+        return f"optimal: {type(exc).__name__}: {' '.join(str(exc).split())}", -1
+
+
+def _optimal_row(row, sol, warm):
+    if sol is None or isinstance(sol, str):
+        row.update({f"optimal.{f}": np.nan for f in OPTIMAL_FIELDS})
+        row["optimal.status"], row["optimal.warm_start"] = "error", -1
+        return
+    pmp = sol.pmp
+    row.update({"optimal.status": sol.status, "optimal.cost": sol.cost,
+                "optimal.iterations": sol.iterations, "optimal.warm_start": warm,
+                "optimal.mesh_error": sol.mesh_error.get("estimate", np.nan),
+                "optimal.hamiltonian_spread": pmp.get("hamiltonian_spread", np.nan),
+                "optimal.stationarity_max": pmp.get("stationarity_max", np.nan),
+                "optimal.costate_residual_max": pmp.get("costate_residual_max", np.nan),
+                "optimal.solve_time_s": sol.solve_time})
+
+
+def _law_row(row, name, group, problem, cost, task):
+    """Fill ``NAME.*`` of the row (as ``compare`` measures the law); the trajectory or None."""
+    from ..analysis import law_metrics
+    from ..compare import run_status, undefined_law
+    row.update({f"{name}.{f}": np.nan for f in LAW_FIELDS})
+    try:
+        built = group.laws[name].get(group, problem)
+        why = undefined_law(problem, built.law)
+        if why is not None:
+            row[f"{name}.status"] = "not applicable"
+            return None
+        traj = built.simulator.run(x0=problem.x0, n_points=task["n_points"])
+        E = built.residue(problem, traj, group.riccati)
+        m = law_metrics(traj, E, cost, group.target(traj.t), built.law)
+    except Exception as exc:  # noqa: BLE001
+        row[f"{name}.status"] = "error"
+        row["error"] = row["error"] or f"{name}: {type(exc).__name__}: {' '.join(str(exc).split())}"
+        return None
+    status, when, _ = run_status(traj)
+    row.update({f"{name}.status": status, f"{name}.status_time": np.nan if when is None else when,
+                f"{name}.cost": m.cost, f"{name}.gap": np.nan if m.gap is None else m.gap,
+                f"{name}.residue_l2": m.residue_l2, f"{name}.residue_max": m.residue_max,
+                f"{name}.final_error": m.final_error, f"{name}.rate": m.rate,
+                f"{name}.peak_input": m.peak_input})
+    return traj
+
+
+def _fail(row, task, message):
+    """A point whose problem could not be built: every status ``error``."""
+    if task["optimum"]:
+        _optimal_row(row, None, -1)
+    for name in task["laws"]:
+        row.update({f"{name}.{f}": np.nan for f in LAW_FIELDS})
+        row[f"{name}.status"] = "error"
+    row["error"] = " ".join(message.split())
+
+
+def _arrays(point, part, obj):
+    return {f"p{point}.{part}_{k}": np.asarray(getattr(obj, k)) for k in ("t", "x", "u")}

@@ -1,0 +1,133 @@
+"""Every fast path equals the plain computation it replaces: the compiled Riccati equation,
+fundamental matrix and reference (CVODES + checked Hermite dense output) against SciPy's
+integrators, buffered law calls against CasADi calls, forked workers against one process."""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import ocp_chained as oc
+from ocp_chained.dense import HermiteDense, dense_output
+from ocp_chained.laws import make_problem_law
+from ocp_chained.ltv import LTVSystem, nominal_system
+from ocp_chained.optimal import indirect_check, solve_optimal
+from ocp_chained.parallel import forked
+from ocp_chained.report import ucc_for_report
+from ocp_chained.report.figures import build_figures, riccati_eigenvalues
+from ocp_chained.riccati import solve_dre, solve_riccati
+
+
+def rel(a, b):
+    return float(np.abs(np.asarray(a) - np.asarray(b)).max() / np.abs(np.asarray(b)).max())
+
+
+@pytest.fixture(scope="module")
+def car():
+    return oc.load_problem("car_tracking")
+
+
+@pytest.fixture(scope="module")
+def ppr():
+    return oc.load_problem("ppr_tracking")
+
+
+@pytest.mark.parametrize("name", ["car_tracking", "ppr_tracking"])
+def test_compiled_riccati_equals_lsoda(name):
+    p = oc.load_problem(name)
+    compiled = solve_riccati(p)
+    lsoda = solve_riccati(p, method="LSODA")
+    inner = compiled.dre if hasattr(compiled, "dre") else compiled
+    assert inner.method == "cvodes"
+    t = np.linspace(p.t0, p.tf, 1001)
+    assert rel(compiled.P(t), lsoda.P(t)) <= 1e-9
+    assert rel(compiled.Pdot(t), lsoda.Pdot(t)) <= 1e-8
+
+
+def test_compiled_dre_constant_data_is_the_are():
+    A, B = np.array([[0.0, 1.0], [-2.0, -0.3]]), np.array([[0.0], [1.0]])
+    sol = solve_dre(A, B, np.eye(2), [[0.5]], (0.0, 40.0))
+    P = oc.riccati.solve_are(A, B, np.eye(2), [[0.5]])
+    assert sol.method == "cvodes" and rel(sol.P(0.0), P) <= 1e-10
+
+
+def test_python_data_fall_back_to_scipy():
+    sol = solve_dre(lambda t: np.array([[0.0, 1.0], [-1.0 - 0.1 * math.sin(t), 0.0]]), [[0.0], [1.0]],
+                    np.eye(2), [[1.0]], (0.0, 5.0))
+    assert sol.method == "LSODA"
+    with pytest.raises(ValueError, match="cvodes"):
+        solve_dre(lambda t: np.eye(2), [[0.0], [1.0]], np.eye(2), [[1.0]], (0.0, 5.0), method="cvodes")
+
+
+def test_hermite_dense_output_is_checked():
+    # y' = cos t: y = sin t, the interpolant's error against the exact solution
+    def run(m):
+        t = np.linspace(0.0, 20.0, m)
+        return t, np.sin(t)[:, None]
+
+    dense = dense_output(run, lambda t, y: (np.cos(t)[:, None], -np.sin(t)[:, None]), 1e-12)
+    s = np.linspace(0.0, 20.0, 7777)
+    err = np.abs(dense(s)[0] - np.sin(s)).max()
+    assert err <= 1e-12 and dense.error_estimate <= 1e-12
+    assert isinstance(dense, HermiteDense) and dense.times.size >= 1025
+
+
+def test_compiled_fundamental_matrix_equals_dop853(ppr):
+    system = nominal_system(ppr, span=(0.0, 30.0), nominal="jacobian")
+    python = LTVSystem(lambda t: system.A(t), system.B, system.C, (0.0, 30.0))
+    t = np.linspace(0.0, 30.0, 41)
+    assert rel(system.transition(t, 0.0), python.transition(t, 0.0)) <= 1e-9
+
+
+def test_compiled_reference_equals_dop853(ppr):
+    ref = ppr.reference
+    t = np.linspace(ppr.t0, ppr.tf, 301)
+    sol = solve_ivp(lambda s, x: np.asarray(ref.rhs(s, x)).ravel(), (ppr.t0, ppr.tf), ref.x0, method="DOP853",
+                    rtol=1e-13, atol=1e-14, t_eval=t)
+    assert rel(ppr.reference_state(t), sol.y.T) <= 1e-10
+
+
+def test_buffered_law_call_equals_casadi(car):
+    rng = np.random.default_rng(7)
+    for name in ("sfso", "sfno", "ofso", "ofno"):
+        law = make_problem_law(name, car)
+        for _ in range(5):
+            t, x = rng.uniform(0, 60), rng.normal(size=4)
+            xh, xd = rng.normal(size=law.nxhat), rng.normal(size=car.nxd)
+            assert np.array_equal(law(t, x, xh, xd), np.asarray(law.fn(t, x, xh, xd)).ravel())
+
+
+def test_forked_equals_serial_and_survives_a_dead_worker():
+    import os
+    calls = [lambda k=k: k * k for k in range(7)]
+    assert forked(calls, workers=3) == forked(calls, workers=1) == [k * k for k in range(7)]
+    parent = os.getpid()
+
+    def dies_in_a_worker():
+        if os.getpid() != parent:
+            os._exit(9)
+        return "done here"
+    assert forked([lambda: 1, dies_in_a_worker], workers=2) == [1, "done here"]
+
+
+def test_report_figures_byte_identical_in_one_or_two_processes(car):
+    comp = oc.compare(car, laws=["sfso", "ofno"], checks=False)
+    eigen, ucc = riccati_eigenvalues(comp), ucc_for_report(car)
+    one = [f.png for f in build_figures(comp, eigen, ucc, workers=1)]
+    two = [f.png for f in build_figures(comp, eigen, ucc, workers=2)]
+    assert one == two
+
+
+def test_compare_with_a_worker_equals_one_process(car):
+    a = oc.compare(car, laws=["sfso"], checks=True, workers=1)
+    b = oc.compare(car, laws=["sfso"], checks=True, workers=2)
+    assert a.optimal.cost == b.optimal.cost and a.optimal.status == b.optimal.status
+    assert a.optimal.convergence == b.optimal.convergence
+    assert a.laws["sfso"].metrics.cost == b.laws["sfso"].metrics.cost
+    np.testing.assert_array_equal(a.optimal.x, b.optimal.x)
+
+
+def test_indirect_check_time_budget(car):
+    sol = solve_optimal(car)
+    out = indirect_check(car, sol, budget_s=0.0)
+    assert out["status"] == "skipped" and "time budget" in out["reason"]

@@ -1,0 +1,269 @@
+"""Sweeps (issue 14, items 1-5): SPEC parser, grids, the 5 x 5 acceptance against separate
+solves and comparisons, bad input before any work, progress, resume after SIGKILL."""
+import csv
+import inspect
+import io
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import ocp_chained as oc
+from ocp_chained import cli
+from ocp_chained.riccati import solve_riccati
+from ocp_chained.sweep import Sweep, sweep
+from ocp_chained.sweep.progress import Progress
+from ocp_chained.sweep.spec import make_grid, parse_spec, point_overrides
+
+TF = 8.0  # a short horizon keeps the acceptance sweep fast
+CAR = {"horizon.tf": TF}
+
+
+# -- SPEC parser and grids ------------------------------------------------------------------
+def test_spec_parser():
+    assert parse_spec("k", "[1, 2.5, \"pi\"]") == [1.0, 2.5, pytest.approx(np.pi)]
+    assert parse_spec("k", "linspace(-3, -1, 5)") == list(np.linspace(-3, -1, 5))
+    assert parse_spec("k", "logspace(-1,1,3)") == pytest.approx([0.1, 1.0, 10.0])
+    assert parse_spec("k", "linspace(-pi/2, pi/2, 3)") == pytest.approx([-np.pi / 2, 0, np.pi / 2])
+    r = parse_spec("k", "random(50, seed=3, low=-2, high=1)")
+    assert len(r) == 50 and min(r) >= -2 and max(r) < 1
+    assert r == parse_spec("k", "random(50, seed=3, low=-2, high=1)")  # reproducible
+    h = np.array(parse_spec("a", "lhs(20, seed=1, low=0, high=1)"))
+    assert sorted(np.floor(h * 20).astype(int)) == list(range(20))  # one point per stratum
+    g = np.array(parse_spec("b", "lhs(20, seed=1, low=0, high=1)"))
+    assert not np.array_equal(np.argsort(h), np.argsort(g))  # same seed, other key: own order
+    assert parse_spec("k", [[1, 2], [3, 4]]) == [[1.0, 2.0], [3.0, 4.0]]
+    for bad, words in [("linspace(1,2)", "3 positional"), ("linspace(1,2,0)", ">= 1"),
+                       ("linspace(1,2,2.5)", "whole number"), ("random(3, seed=1)", "low=, high="),
+                       ("lhs(3, seed=1, low=1, high=1)", "low < high"), ("__import__('os')", "expected a JSON"),
+                       ("[1,", "not a JSON"), ("[]", "empty"), ("random(3, seed=1, low=0, high=1, x=2)",
+                                                              "unexpected argument"),
+                       ("linspace(0,1,2000000)", "at most"), ("[\"exp(1)+x\"]", "k")]:
+        with pytest.raises(ValueError, match=words):
+            parse_spec("k", bad)
+
+
+def test_grid_order_zip_and_components():
+    grid = make_grid({"boundary.x0[0]": "[1,2]", "horizon.tf": "[5,6,7]"})
+    assert grid.size == 6 and grid.columns == ["boundary.x0[0]", "horizon.tf"]
+    assert [grid.row_values(i) for i in range(6)] == [[1, 5], [1, 6], [1, 7], [2, 5], [2, 6], [2, 7]]
+    structural, initial = point_overrides(grid, 4, {"boundary": {"x0": [-2, -1, "pi", 0]}})
+    assert structural == {"horizon.tf": 6.0} and initial == {"boundary.x0": [2.0, -1, "pi", 0]}
+    z = make_grid({"horizon.tf": "[5,6]", "boundary.x0": "[[1,2],[3,4]]"}, "zip")
+    assert z.size == 2 and z.columns == ["horizon.tf", "boundary.x0[0]", "boundary.x0[1]"]
+    assert z.row_values(1) == [6.0, 3.0, 4.0]
+    for over, combine, words in [({}, "product", "at least one"), ({"a": "[1]"}, "cross", "combine"),
+                                 ({"a b": "[1]"}, "product", "dotted"),
+                                 ({"a": "[1,2]", "b": "[1]"}, "zip", "same number"),
+                                 ({"boundary.x0": "[[1]]", "boundary.x0[1]": "[1]"}, "product", "both"),
+                                 ({"a": "linspace(0,1,1000)", "b": "linspace(0,1,1001)"}, "product", "at most")]:
+        with pytest.raises(ValueError, match=words):
+            make_grid(over, combine)
+
+
+# -- the API --------------------------------------------------------------------------------
+def test_signature_documented_and_unknown_keywords():
+    params = [p for p in inspect.signature(sweep).parameters if p != "unknown"]
+    doc = sweep.__doc__
+    for name in params:
+        assert f"\n    {name} :" in doc, name
+    with pytest.raises(TypeError, match="unknown keyword argument.*wokers.*it takes"):
+        sweep("car_tracking", {"horizon.tf": "[5]"}, wokers=2)
+
+
+@pytest.fixture(scope="module")
+def acceptance(tmp_path_factory):
+    """The 5 x 5 sweep of car_tracking over (x1e(0), x2e(0)), optimum + two laws."""
+    problem = oc.load_problem("car_tracking", CAR)
+    out = tmp_path_factory.mktemp("acceptance")
+    result = sweep(problem, {"boundary.x0[0]": "linspace(-3,-1,5)", "boundary.x0[1]": "linspace(-1.5,-0.5,5)"},
+                   laws=["sfso", "ofso"], workers=2, out=out)
+    return problem, result
+
+
+def test_acceptance_equals_separate_solves_and_compares(acceptance):
+    problem, result = acceptance
+    a = result.arrays()
+    assert list(a["point"]) == list(range(25)) and result.computed == 25
+    assert (a["optimal.warm_start"] >= 0).sum() == 12  # continuation within the 13 chunks of 2 points
+    riccati = solve_riccati(problem)  # the same for every initial state
+    worst = {}
+    for i in range(25):
+        x0 = problem.x0.copy()
+        x0[:2] = a["boundary.x0[0]"][i], a["boundary.x0[1]"][i]
+        point = problem.with_overrides({"boundary.x0": x0.tolist()})
+        comp = oc.compare(point, ["sfso", "ofso"], riccati=riccati, checks=False)  # its optimum: a plain solve
+        assert a["optimal.status"][i] == comp.optimal.status == "optimal"
+        worst["J*"] = max(worst.get("J*", 0), abs(a["optimal.cost"][i] / comp.optimal.cost - 1))
+        for name, res in comp.laws.items():
+            assert a[f"{name}.status"][i] == "ok"
+            for field in ("cost", "gap", "residue_l2", "residue_max", "final_error", "rate", "peak_input"):
+                v = getattr(res.metrics, field)
+                worst[field] = max(worst.get(field, 0), abs(a[f"{name}.{field}"][i] - v) / abs(v))
+    assert max(worst.values()) <= 1e-9, worst
+
+
+def test_folder_format(acceptance):
+    _, result = acceptance
+    meta = result.meta
+    assert meta["complete"] and meta["points_done"] == meta["n_points"] == 25
+    assert meta["over"][0] == {"key": "boundary.x0[0]", "spec": "linspace(-3,-1,5)",
+                               "values": list(np.linspace(-3, -1, 5))}
+    with open(result.path / "sweep.csv", newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader)
+        rows = list(reader)
+    assert header == list(meta["columns"]) and len(rows) == 25
+    assert header[:4] == ["point", "boundary.x0[0]", "boundary.x0[1]", "optimal.status"]
+    assert header[-1] == "error" and "ofso.peak_input" in header
+    first = next(result.rows())
+    assert first["point"] == "0" and float(first["boundary.x0[0]"]) == -3.0 and first["sfso.status"] == "ok"
+    assert oc.io.verify_result(result.path)["files"].keys() == {"sweep.csv", "sweep.npz", "sweep.json"}
+    assert not (result.path / ".sweep-parts").exists()
+    lines = result.summary_lines()
+    assert "25 optimal" in lines[1] and lines[2].startswith("  sfso: 25 ok; gap median")
+
+
+def test_parameter_sweep_of_hybrid_laws_equals_compare(tmp_path):
+    """A key that changes the model (one problem per value), switching laws (hybrid residue)."""
+    result = sweep("unicycle_switching", {"model.params.p1": "[0.6, 1.8]"}, workers=1, out=tmp_path)
+    a = result.arrays()
+    for i, p1 in enumerate(a["model.params.p1"]):
+        comp = oc.compare(oc.load_problem("unicycle_switching", {"model.params.p1": float(p1)}), checks=False)
+        assert a["optimal.cost"][i] == pytest.approx(comp.optimal.cost, rel=1e-9, abs=0)
+        assert list(comp.laws) == result.meta["laws"]
+        for name, res in comp.laws.items():
+            for field in ("cost", "gap", "residue_l2", "final_error", "peak_input"):
+                assert a[f"{name}.{field}"][i] == pytest.approx(getattr(res.metrics, field), rel=1e-9, abs=0)
+
+
+def test_a_failed_warm_start_is_retried_cold(monkeypatch):
+    """In a worker (here in-process): a warm solve that does not converge is redone cold."""
+    from ocp_chained.optimal import Collocation
+    from ocp_chained.sweep import LAW_POINTS, _task, runner
+    from ocp_chained.sweep.spec import make_grid
+
+    solve, calls = Collocation.solve, []
+
+    def failing_warm(self, x0=None, guess=None, warm_start=None):
+        sol = solve(self, x0=x0, guess=guess, warm_start=warm_start)
+        calls.append(warm_start is not None)
+        if warm_start is not None:
+            sol.status = sol.ipopt_status = "Maximum_Iterations_Exceeded"
+        return sol
+
+    monkeypatch.setattr(Collocation, "solve", failing_warm)
+    monkeypatch.setattr(runner, "_GROUPS", type(runner._GROUPS)())
+    problem = oc.load_problem("car_tracking", CAR)
+    grid = make_grid({"boundary.x0[0]": "[-3, -2.5, -2]"})
+    x0s = np.array([problem.with_overrides({"boundary.x0": [v, -1, np.pi, 0]}).x0 for v in (-3, -2.5, -2)])
+    settings = {"problem": {"data": problem.source_data, "name": problem.name, "source": problem.source},
+                "laws": [], "optimum": True, "solver": "default", "checks": False, "n_points": LAW_POINTS,
+                "keep_trajectories": False}
+    rows = runner.run_chunk(_task(settings, grid, 0, 3, x0s, problem))["rows"]
+    assert calls == [False, True, False, True, False]  # cold; warm fails, cold; warm fails, cold
+    assert [r["optimal.warm_start"] for r in rows] == [-1, -1, -1]
+    assert [r["optimal.status"] for r in rows] == ["optimal"] * 3
+
+
+# -- bad input: exit 2 before any work -----------------------------------------------------
+@pytest.mark.parametrize("args, words", [
+    (["--over", "boundary.y0=[1,2]"], "boundary.y0"),
+    (["--over", "boundary.x0[0]=linspace(1,2)"], "boundary.x0[0]=linspace(1,2)"),
+    (["--over", "boundary.x0[0]=[]"], "boundary.x0[0]=[]: the grid is empty"),
+    (["--over", "horizon.tf=[5,-1]"], "horizon.tf=-1.0 (point 1)"),
+    (["--over", "horizon.tf=[5]", "--laws", "nope"], "unknown law 'nope'"),
+    (["--over", "boundary.x0[7]=[1]"], "boundary.x0[7]"),
+    (["--over", "horizon.tf=linspace(1,2,1001)", "--over", "boundary.x0[0]=linspace(0,1,1000)"], "at most"),
+])
+def test_bad_input_exits_2_before_work(tmp_path, capsys, args, words):
+    out = tmp_path / "out"
+    assert cli.main(["sweep", "car_tracking", *args, "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert words in err and len(err.splitlines()) == 1, err
+    assert not (out / "sweep.csv").exists() and not (out / "sweep.json").exists()
+
+
+def test_unreachable_scheduler_within_10_s(tmp_path, capsys):
+    start = time.perf_counter()
+    code = cli.main(["sweep", "car_tracking", "--over", "horizon.tf=[5]", "--scheduler", "tcp://127.0.0.1:9",
+                     "--out", str(tmp_path), "--quiet"])
+    assert code == 2 and time.perf_counter() - start < 10
+    assert "tcp://127.0.0.1:9" in capsys.readouterr().err
+    assert not (tmp_path / "sweep.csv").exists()
+
+
+# -- progress -------------------------------------------------------------------------------
+class _Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_modes():
+    lines = io.StringIO()
+    p = Progress(10, 2, "auto", stream=lines)
+    assert p.mode == "lines"
+    p.update(8)
+    assert lines.getvalue().startswith("sweep: 10/10 points, ") and "points/s" in lines.getvalue()
+    tty = _Tty()
+    bar = Progress(10, 0, "auto", stream=tty)
+    bar.update(5)
+    bar.close()
+    assert bar.mode == "bar" and "5/10" in tty.getvalue() and "point/s" in tty.getvalue()
+    quiet = io.StringIO()
+    Progress(10, 0, None, stream=quiet).update(10)
+    assert quiet.getvalue() == ""
+    seen = []
+    Progress(4, 0, lambda d, t: seen.append((d, t))).update(4)
+    assert seen == [(4, 4)]
+    assert Progress(3, 0, "lines").line().startswith("sweep: 0/3 points")
+
+
+# -- resume after SIGKILL of the CLI --------------------------------------------------------
+SWEEP_ARGS = ["car_tracking", "--set", f"horizon.tf={TF}", "--over", "boundary.x0[0]=linspace(-3,-1,6)",
+              "--over", "boundary.x0[1]=linspace(-1.5,-0.5,4)", "--laws", "sfso", "--chunk-size", "2",
+              "--workers", "1"]
+
+
+def _cli(args, **kw):
+    return subprocess.run([sys.executable, "-m", "ocp_chained.cli", "sweep", *args], capture_output=True,
+                          text=True, **kw)
+
+
+def _rows(folder):
+    with open(folder / "sweep.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        r.pop("optimal.solve_time_s")
+    return rows
+
+
+def test_sigkill_then_resume_gives_the_same_rows(tmp_path):
+    killed, whole = tmp_path / "killed", tmp_path / "whole"
+    proc = subprocess.Popen([sys.executable, "-m", "ocp_chained.cli", "sweep", *SWEEP_ARGS, "--out", str(killed)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.time() + 60
+    while len(list((killed / ".sweep-parts").glob("part-*.npz"))) < 3 and time.time() < deadline:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # the CLI and its pool, at once
+    proc.wait()
+    done = len(list((killed / ".sweep-parts").glob("part-*.npz")))
+    assert 3 <= done < 12 and not (killed / "sweep.csv").exists()
+    # the unfinished folder: no rerun without --resume, no other sweep into it
+    r = _cli([*SWEEP_ARGS, "--out", str(killed), "--quiet"])
+    assert r.returncode == 2 and "unfinished sweep" in r.stderr and "--resume" in r.stderr
+    r = _cli([*SWEEP_ARGS[:-6], "--laws", "sfno", *SWEEP_ARGS[-4:], "--out", str(killed), "--resume", "--quiet"])
+    assert r.returncode == 2 and "differs in laws" in r.stderr, r.stderr
+    r = _cli([*SWEEP_ARGS, "--out", str(killed), "--resume", "--quiet"])
+    assert r.returncode == 0, r.stderr
+    assert f"{24 - 2 * done} computed now" in r.stdout and r.stderr == ""
+    r = _cli([*SWEEP_ARGS, "--out", str(whole)])
+    assert r.returncode == 0 and "sweep: 24/24 points" in r.stderr  # plain lines: stderr is no TTY
+    assert _rows(killed) == _rows(whole)
+    r = _cli([*SWEEP_ARGS, "--out", str(whole), "--resume"])
+    assert r.returncode == 0 and "0 computed now" in r.stdout and r.stderr == ""
+    assert Sweep.read(whole).meta["complete"]
