@@ -322,7 +322,14 @@ class Collocation:
               else ca.DM.zeros(p.nxd * d, N))
         tk = p.t0 + span * ca.DM(self._s[:-1]).T
         hk = span * ca.DM(np.diff(self._s)).T
-        G, Q, PATH = F.map(N)(XS, W, tk, hk, XD)
+        # the cost and the constraints as two mapped Functions: an evaluation of f (or g) by
+        # Ipopt then computes only its own part of every interval
+        ins = F.sx_in()
+        g_i, q_i, path_i = F.call(ins)
+        cost = ca.Function("interval_cost", ins, [q_i], F.name_in(), ["q"])
+        cons = ca.Function("interval_constraints", ins, [g_i, path_i], F.name_in(), ["g", "path"])
+        Q = cost.map(N)(XS, W, tk, hk, XD)
+        G, PATH = cons.map(N)(XS, W, tk, hk, XD)
         XT = W[end, N - 1]
         self._graph = {"x": V, "p": P, "W": W, "XS": XS, "XD": XD, "tf": tf, "XT": XT}
         g = [ca.vec(G)]

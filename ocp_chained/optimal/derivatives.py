@@ -43,11 +43,16 @@ class _Scatter:
         if upper:
             rows, cols = np.minimum(rows, cols), np.maximum(rows, cols)
         key = cols * self.nrow + rows  # column-major: the order of a sparsity's nonzeros
-        unique, where = np.unique(key, return_inverse=True)
-        sp = ca.Sparsity.triplet(self.nrow, self.ncol, (unique % self.nrow).tolist(),
-                                 (unique // self.nrow).tolist())
-        A = ca.DM.triplet(where.tolist(), vals.tolist(), [1.0] * len(vals), len(unique), n_values)
-        out = ca.MX(sp, ca.mtimes(A, values))
+        unique, first, where = np.unique(key, return_index=True, return_inverse=True)
+        r, c = unique % self.nrow, unique // self.nrow
+        colind = np.searchsorted(c, np.arange(self.ncol + 1))  # compressed columns
+        sp = ca.Sparsity(self.nrow, self.ncol, colind.tolist(), r.tolist())
+        if unique.size == key.size:  # no entry shared by two parts: a reordering of the values
+            nz = values[vals[first].tolist()]
+        else:  # shared entries summed: one constant sparse matrix times the values
+            nz = ca.mtimes(ca.DM.triplet(where.tolist(), vals.tolist(), [1.0] * len(vals), len(unique), n_values),
+                           values)
+        out = ca.MX(sp, nz)
         return ca.densify(out) if dense else out
 
 
