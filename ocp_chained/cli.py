@@ -2,7 +2,8 @@
 
 Exit status: 0 success; 2 bad input (one line on stderr naming the field, no traceback);
 3 the optimum is not certified: Ipopt did not converge, or the mesh error estimate is above
-the tolerance ("mesh_unresolved"); results are still written, with the status.
+the tolerance ("mesh_unresolved"); results are still written, with the status; 4 a sweep's
+worker process died (the finished chunks are kept: ``--resume`` completes the sweep).
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ from .resources import builtin_names, builtin_path
 # The solver, the comparison and the report (SciPy, matplotlib) are imported by the commands
 # that use them, so that `list`, `show`, `--help` and bad input start fast.
 
-EXIT_OK, EXIT_USAGE, EXIT_NOT_CONVERGED = 0, 2, 3
+EXIT_OK, EXIT_USAGE, EXIT_NOT_CONVERGED, EXIT_WORKER_DIED = 0, 2, 3, 4
 REPORT_BYTES = 20 << 20
 """A generous size of a comparison's or report's files (checked free before computing)."""
 
@@ -291,12 +292,19 @@ def cmd_sweep(args):
         if key.strip() in over:
             raise UsageError(f"--over {key.strip()}: given twice")
         over[key.strip()] = spec.strip()
-    result = sweep(load_problem(args.problem, parse_sets(args.set)), over,
-                   laws=[] if args.laws == "none" else _law_list(args.laws),
-                   optimum=not args.no_optimum, executor=args.executor, workers=args.workers,
-                   scheduler=args.scheduler, combine="zip" if args.zip else "product", out=args.out,
-                   resume=args.resume, keep_trajectories=args.keep_trajectories, solver=args.solver,
-                   checks=args.checks, chunk_size=args.chunk_size, progress=None if args.quiet else "auto")
+    from concurrent.futures.process import BrokenProcessPool
+
+    try:
+        result = sweep(load_problem(args.problem, parse_sets(args.set)), over,
+                       laws=[] if args.laws == "none" else _law_list(args.laws),
+                       optimum=not args.no_optimum, executor=args.executor, workers=args.workers,
+                       scheduler=args.scheduler, combine="zip" if args.zip else "product", out=args.out,
+                       resume=args.resume, keep_trajectories=args.keep_trajectories, solver=args.solver,
+                       checks=args.checks, chunk_size=args.chunk_size, progress=None if args.quiet else "auto")
+    except BrokenProcessPool:  # a worker was killed (e.g. out of memory): nothing finished is lost
+        print(f"ocp-chained: sweep: a worker process died; the finished chunks are kept in {args.out}: "
+              "run the same command with --resume to complete it", file=sys.stderr)
+        return EXIT_WORKER_DIED
     print("\n".join(result.summary_lines()))
     return sweep_page(args.out, quiet=args.quiet) if args.report else EXIT_OK
 

@@ -2,14 +2,15 @@
 
 Per point it does what ``ocp-chained compare`` and ``solve`` do for that point's problem,
 with the same functions (``solve_riccati``, ``make_problem_law``, ``undefined_law``,
-``Simulator.run``, ``analysis.residue_function``, ``law_metrics``, ``run_status``,
+``Simulator.run``, ``analysis.Residue``, ``law_metrics``, ``run_status``,
 ``Collocation.solve``), so its numbers equal theirs; what it saves is building:
 
 - **Groups.** Points whose swept keys differ only in the initial state (``boundary.x0``,
   its components, ``model_x0``, ``physical_x0``) share one *group* problem; the point's
   problem is the group problem with its ``x0`` replaced by the validated point problem's
-  (the parent validated every point's full problem, and consumers read the initial state
-  only through ``Problem.x0``). Keys that change the model or horizon make one group per
+  (the parent validated every point: each distinct problem in full, each initial state by
+  ``Problem.with_initial``, the same checks; consumers read the initial state only through
+  ``Problem.x0``). Keys that change the model or horizon make one group per
   distinct value.
 - **The one process-local cache** (:data:`_GROUPS`, keyed by a SHA-256 of the group
   problem's data and the sweep settings, at most :data:`MAX_GROUPS` entries): per group
@@ -25,9 +26,9 @@ with the same functions (``solve_riccati``, ``make_problem_law``, ``undefined_la
   warm start that does not converge is retried cold. With ``checks`` or a preset that
   refines the mesh, each point is a plain :func:`~ocp_chained.solve_optimal` (cold).
 - **No batched simulation.** A CasADi ``map`` of the closed-loop integrator over many
-  initial states costs the same per state as one call (CVODES does the same steps; 3 ms
-  of the about 15 ms a point of ``car_tracking``/``sfso`` costs), so each point is one
-  ``Simulator.run`` on the cached simulator.
+  initial states costs the same per state as one call (CVODES does the same steps: 3 ms
+  a point of ``car_tracking``/``sfso``), so each point is one ``Simulator.run`` on the
+  cached simulator.
 """
 from __future__ import annotations
 
