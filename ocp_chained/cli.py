@@ -244,18 +244,22 @@ def cmd_report(args):
                              "or --guess-law (the sweep fixed them)")
         return sweep_page(args.problem, args.out, args.quiet)
     problem = _comparison_problem(args)
+    from .parallel import forked
     page = {}
 
-    def prepare():  # the page's imports (matplotlib) and UCC report, while the optimum is solved
-        from .report import report, ucc_for_report
+    def prepare():  # the page's code (matplotlib), imported while the optimum is solved
+        from .report import report
         page["report"] = report
-        page["ucc"] = None if problem.simulation["integrator"] == "fixed" else ucc_for_report(problem)
+
+    def ucc():  # the page's UCC report: a third piece of work, in a worker of its own
+        from .report import ucc_for_report
+        return None if problem.simulation["integrator"] == "fixed" else ucc_for_report(problem)
 
     with ResultFolder(args.out or ".", expected_bytes=REPORT_BYTES) as folder:  # checked and locked first
-        comp = _comparison(args, problem, alongside=[prepare])
-        if not page:  # (a comparison that did not run them: a sampled-data problem)
+        comp, gramians = forked([lambda: _comparison(args, problem, alongside=[prepare]), ucc])
+        if not page:  # (a comparison that did not run it: a sampled-data problem)
             prepare()
-        path = page["report"](comp, folder, progress=_progress(args.quiet), ucc=page["ucc"])
+        path = page["report"](comp, folder, progress=_progress(args.quiet), ucc=gramians)
     _print_comparison(comp)
     print(f"  wrote {path}")
     return EXIT_OK if comp.optimal.success else EXIT_NOT_CONVERGED

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import matplotlib
 import numpy as np
 from matplotlib.figure import Figure as _MplFigure
+from matplotlib.ticker import FuncFormatter, NullFormatter, NullLocator
 
 from ..analysis import running_cost_history
 from ..models.second_order import ppr_lbar
@@ -49,8 +50,27 @@ def _png(fig):
     return buf.getvalue()
 
 
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _power_label(value, _pos=None):
+    """A log axis's tick label as plain text: ``10⁻⁵`` (no mathtext, which is slow to lay out)."""
+    if not value > 0:
+        return ""
+    exponent = np.log10(value)
+    if abs(exponent - round(exponent)) < 1e-9:
+        return "10" + str(int(round(exponent))).translate(_SUPERSCRIPT)
+    return f"{value:.3g}"
+
+
 def _finish(fig, ax, xlabel, ylabel, title, log=False, ncol=1, render=_png):
     """Labels, grid, legend and layout of a one-axis figure; returns ``render(fig)`` (its PNG)."""
+    if log:
+        ax.yaxis.set_major_formatter(FuncFormatter(_power_label))
+        ax.yaxis.set_minor_formatter(NullFormatter())
+        low, high = ax.get_ylim()
+        if low > 0 and np.log10(high / low) > 6:  # many decades: minor ticks are clutter (and slow)
+            ax.yaxis.set_minor_locator(NullLocator())
     ax.set_xlabel(xlabel)
     if ylabel:
         ax.set_ylabel(ylabel)
