@@ -269,27 +269,8 @@ def test_sigkill_then_resume_gives_the_same_rows(tmp_path):
     assert Sweep.read(whole).meta["complete"]
 
 
-def _descendants(pid):
-    """Process ids below ``pid`` (from /proc)."""
-    children = {}
-    for name in os.listdir("/proc"):
-        if name.isdigit():
-            try:
-                with open(f"/proc/{name}/stat") as fh:
-                    ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                continue
-            children.setdefault(ppid, []).append(int(name))
-    out, todo = [], list(children.get(pid, []))
-    while todo:
-        p = todo.pop()
-        out.append(p)
-        todo += children.get(p, [])
-    return out
-
-
-@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc to find the workers")
 def test_a_dead_local_worker_is_one_line_and_resume_completes(tmp_path):
+    psutil = pytest.importorskip("psutil")  # (installed with distributed, in the test extra)
     folder = tmp_path / "sweep"
     args = [a if a != "1" else "2" for a in SWEEP_ARGS]  # two workers, 48 points
     args[args.index("boundary.x0[0]=linspace(-3,-1,6)")] = "boundary.x0[0]=linspace(-3,-1,12)"
@@ -298,13 +279,12 @@ def test_a_dead_local_worker_is_one_line_and_resume_completes(tmp_path):
     deadline = time.time() + 60
     while len(list((folder / ".sweep-parts").glob("part-*.npz"))) < 2 and time.time() < deadline:
         time.sleep(0.05)
-    def is_worker(pid):
+    def is_worker(child):
         try:
-            with open(f"/proc/{pid}/cmdline", "rb") as fh:
-                return b"spawn_main" in fh.read()
-        except OSError:
+            return any("spawn_main" in part for part in child.cmdline())
+        except psutil.Error:  # gone meanwhile
             return False
-    workers = [pid for pid in _descendants(proc.pid) if is_worker(pid)]
+    workers = [c.pid for c in psutil.Process(proc.pid).children(recursive=True) if is_worker(c)]
     assert workers, "no worker process found"
     os.kill(workers[0], signal.SIGKILL)
     _, err = proc.communicate(timeout=120)
