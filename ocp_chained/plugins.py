@@ -29,7 +29,6 @@ import dataclasses
 import functools
 import importlib
 import importlib.metadata
-import inspect
 import re
 import warnings
 
