@@ -101,15 +101,16 @@ class Residue:
         self._grids = {}
 
     def _sampled(self, t, riccati):
-        key = (id(riccati), t.tobytes())
-        if key not in self._grids:
+        key = t.tobytes()
+        entry = self._grids.get(key)
+        if entry is None or entry[0] is not riccati:  # (the entry keeps its Riccati solution)
             if len(self._grids) >= self.GRIDS:
                 self._grids.pop(next(iter(self._grids)))
             K, n = t.size, self.problem.nx
             P = np.asarray(riccati.P(t)).reshape(K, n, n)
             Pd = np.asarray(riccati.Pdot(t)).reshape(K, n, n)
-            self._grids[key] = (P, Pd, {})
-        return self._grids[key]
+            entry = self._grids[key] = (riccati, P, Pd, {})
+        return entry[1:]
 
     def __call__(self, traj, riccati):
         P, Pd, mapped = self._sampled(traj.t, riccati)
@@ -130,8 +131,9 @@ class Residue:
             m = int(sel.sum())
             if not m:
                 continue
-            fn = self._functions[mode].map(m)
-            E[sel] = np.array(fn(traj.t[sel].reshape(1, -1), traj.x[sel].T, traj.xhat[sel].T,
+            if (mode, m) not in mapped:
+                mapped[(mode, m)] = self._functions[mode].map(m)
+            E[sel] = np.array(mapped[(mode, m)](traj.t[sel].reshape(1, -1), traj.x[sel].T, traj.xhat[sel].T,
                                  traj.xd[sel].T, np.hstack(list(P[sel])), np.hstack(list(Pd[sel])))).T
         return E
 
@@ -152,6 +154,8 @@ def convergence_rate(t, x, floor=1e-10, window=(0.5, 1.0)):
     return float(-slope)
 
 
+
+trapezoid = getattr(np, "trapezoid", None) or np.trapz  # (NumPy < 2 names it trapz)
 
 def cumulative_trapezoid(y, t):
     """``int_t0^t y`` at every ``t`` by the trapezoidal rule, starting at 0 (the arithmetic of
@@ -230,7 +234,7 @@ def law_metrics(traj, E, optimal_cost=None, target=None, law=None):
     dist = None if sing is None else \
         float(np.min(np.abs(np.array(sing.map(traj.t.size)(traj.t.reshape(1, -1), traj.x.T)))))
     return LawMetrics(cost=float(traj.cost), gap=gap,
-                      residue_l2=float(np.trapezoid(e2, traj.t)), residue_max=float(e2.max()),
+                      residue_l2=float(trapezoid(e2, traj.t)), residue_max=float(e2.max()),
                       residue0=float(e2[0]), final_error=float(np.linalg.norm(err[-1])),
                       rate=convergence_rate(traj.t, err),
                       peak_state=float(np.linalg.norm(traj.x, axis=1).max()),

@@ -245,11 +245,9 @@ def cmd_report(args):
         return sweep_page(args.problem, args.out, args.quiet)
     problem = _comparison_problem(args)
     from .parallel import forked
-    page = {}
 
     def prepare():  # the page's code (matplotlib), imported while the optimum is solved
-        from .report import report
-        page["report"] = report
+        from . import report  # noqa: F401
 
     def ucc():  # the page's UCC report: a third piece of work, in a worker of its own
         from .report import ucc_for_report
@@ -257,9 +255,8 @@ def cmd_report(args):
 
     with ResultFolder(args.out or ".", expected_bytes=REPORT_BYTES) as folder:  # checked and locked first
         comp, gramians = forked([lambda: _comparison(args, problem, alongside=[prepare]), ucc])
-        if not page:  # (a comparison that did not run it: a sampled-data problem)
-            prepare()
-        path = page["report"](comp, folder, progress=_progress(args.quiet), ucc=gramians)
+        from .report import report  # (imported already, unless the comparison was a sampled one)
+        path = report(comp, folder, progress=_progress(args.quiet), ucc=gramians)
     _print_comparison(comp)
     print(f"  wrote {path}")
     return EXIT_OK if comp.optimal.success else EXIT_NOT_CONVERGED

@@ -163,7 +163,6 @@ class CompiledFlow:
             self.nfev = int(integrator.stats().get("nfevals", 0))
             Y = np.column_stack([y_start, out]).T
             times = t_start + self._sign * np.linspace(0.0, length, m)
-            times[-1] = t_start + self._sign * length
             return (times, Y) if self._sign > 0 else (times[::-1].copy(), Y[::-1].copy())
 
         def derivatives(times, Y):

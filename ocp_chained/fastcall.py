@@ -23,14 +23,15 @@ class FastFunction:
     """
 
     def __init__(self, fn):
+        sparse = [fn.name_in(i) for i in range(fn.n_in()) if not fn.sparsity_in(i).is_dense()]
+        if sparse:
+            raise ValueError(f"{fn.name()}: FastFunction takes dense inputs only (sparse: {sparse})")
         ins = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
         outs = fn.call(ins)
         dense = ca.Function(fn.name() + "_dense", ins, [ca.densify(o) for o in outs])
         self.fn = fn
         self._shapes = [(fn.size1_out(i), fn.size2_out(i)) for i in range(fn.n_out())]
-        self._in_nnz = [fn.nnz_in(i) for i in range(fn.n_in())]
-        self._dense_in = [fn.sparsity_in(i).is_dense() for i in range(fn.n_in())]
-        self._args = [np.zeros(n) for n in self._in_nnz]
+        self._args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
         self._res = [np.zeros(r * c) for r, c in self._shapes]
         self._buffer, self._eval = dense.buffer()
         for i, a in enumerate(self._args):
@@ -41,10 +42,7 @@ class FastFunction:
     def __call__(self, *args):
         """The results for ``args`` (numbers or arrays, column-major like CasADi), as a tuple
         of arrays shaped like ``fn``'s outputs."""
-        for i, (a, dense) in enumerate(zip(args, self._dense_in)):
-            if dense:
-                self._args[i][:] = np.ravel(a, order="F")
-            else:
-                self._args[i][:] = ca.DM(self.fn.sparsity_in(i), ca.DM(a)).nonzeros()
+        for buf, a in zip(self._args, args):
+            buf[:] = np.ravel(a, order="F")
         self._eval()
         return tuple(r.reshape(shape, order="F").copy() for r, shape in zip(self._res, self._shapes))

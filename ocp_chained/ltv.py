@@ -63,7 +63,7 @@ class TimeMatrix:
 
     def __init__(self, value, name, aux=None, probe=0.0, aux_rhs=None):
         self.name = name
-        self._aux = self.aux = aux
+        self.aux = aux
         self.aux_rhs = aux_rhs
         self._fn = self._map = self._const = self._call = None
         if isinstance(value, ca.Function):
@@ -89,7 +89,7 @@ class TimeMatrix:
     @property
     def compiled(self):
         """Whether :meth:`symbolic` is available (a constant, or CasADi throughout)."""
-        return self._const is not None or (self._fn is not None and (self._aux is None or self.aux_rhs is not None))
+        return self._const is not None or (self._fn is not None and (self.aux is None or self.aux_rhs is not None))
 
     def symbolic(self, t, w):
         """The matrix as a CasADi expression of the symbols ``t`` and ``w`` (the auxiliary
@@ -99,14 +99,14 @@ class TimeMatrix:
         if not self.compiled:
             raise ValueError(f"{self.name}: a Python callable (or a CasADi Function without the ODE "
                              "of its second argument) has no symbolic form")
-        return self._fn(t) if self._aux is None else self._fn(t, w)
+        return self._fn(t) if self.aux is None else self._fn(t, w)
 
     def __call__(self, t):
         """The matrix at the scalar time ``t`` (2-D array)."""
         if self._const is not None:
             return self._const
         if self._fn is not None:
-            args = (t,) if self._aux is None else (t, self._aux(t)[0])
+            args = (t,) if self.aux is None else (t, self.aux(t)[0])
             return self._fn(*args).full()
         return np.atleast_2d(np.asarray(self._call(t), dtype=float)).reshape(self.shape)
 
@@ -119,7 +119,7 @@ class TimeMatrix:
         if self._fn is None or t.size == 1:
             return np.array([self(s) for s in t]).reshape(t.size, r, c)
         out = np.empty((t.size, r, c))
-        aux = None if self._aux is None else np.atleast_2d(self._aux(t))
+        aux = None if self.aux is None else np.atleast_2d(self.aux(t))
         for a in range(0, t.size, _MAP_BLOCK):
             b = min(a + _MAP_BLOCK, t.size)
             pad = _MAP_BLOCK - (b - a)

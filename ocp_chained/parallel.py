@@ -25,12 +25,39 @@ def workers_available(limit=4):
     return max(1, min(limit, cores))
 
 
-def _run_group(calls, group):
-    return [(i, calls[i]()) for i in group]
+def _worker_part(calls, group):
+    """A worker's pieces as ``[(i, kind, payload)]``: ``"ok"`` with the pickled result,
+    ``"error"`` with the pickled exception (its group stops there, as a serial run would),
+    or ``"redo"`` when the result does not pickle (the caller computes that piece itself)."""
+    out = []
+    for i in group:
+        try:
+            value = calls[i]()
+        except Exception as exc:  # noqa: BLE001 - handed to the caller, raised there
+            try:
+                out.append((i, "error", pickle.dumps(exc)))
+            except Exception:  # noqa: BLE001 - an exception that does not pickle
+                out.append((i, "error", pickle.dumps(RuntimeError(f"{type(exc).__name__}: {exc}"))))
+            break
+        try:
+            out.append((i, "ok", pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)))
+        except Exception:  # noqa: BLE001 - e.g. a CasADi object that does not pickle
+            out.append((i, "redo", b""))
+    return out
+
+
+def _stop(children):
+    for pid, read, _ in children:
+        os.close(read)
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
 
 
 def forked(calls, workers=None):
     """``[call() for call in calls]``, spread over ``workers`` forked processes.
+
+    A piece that raises in a worker raises here (the first in call order, the workers
+    stopped); a piece whose worker died, or whose result does not pickle, is computed here.
 
     Parameters
     ----------
@@ -52,27 +79,32 @@ def forked(calls, workers=None):
             try:
                 os.close(read)
                 with os.fdopen(write, "wb") as out:
-                    pickle.dump(_run_group(calls, group), out, protocol=pickle.HIGHEST_PROTOCOL)
+                    pickle.dump(_worker_part(calls, group), out, protocol=pickle.HIGHEST_PROTOCOL)
                 status = 0
             finally:
                 os._exit(status)
         os.close(write)
         children.append((pid, read, group))
     try:
-        results = dict(_run_group(calls, groups[0]))
-    except BaseException:  # this process's part failed: stop the workers, then raise
-        for pid, read, _ in children:
-            os.close(read)
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
+        results = {i: calls[i]() for i in groups[0]}
+        sent = {}
+        while children:
+            pid, read, group = children[0]
+            with os.fdopen(read, "rb") as inp:
+                data = inp.read()
+            children.pop(0)
+            _, status = os.waitpid(pid, 0)
+            try:
+                part = pickle.loads(data) if status == 0 else []
+            except (pickle.UnpicklingError, EOFError):
+                part = []  # the worker died mid-way: its pieces are computed here
+            sent.update({i: (kind, payload) for i, kind, payload in part})
+        for i in sorted(set(range(len(calls))) - set(results)):
+            kind, payload = sent.get(i, ("redo", b""))
+            if kind == "error":
+                raise pickle.loads(payload)
+            results[i] = pickle.loads(payload) if kind == "ok" else calls[i]()
+    except BaseException:  # stop the workers still running, then raise
+        _stop(children)
         raise
-    for pid, read, group in children:
-        with os.fdopen(read, "rb") as inp:
-            data = inp.read()
-        _, status = os.waitpid(pid, 0)
-        try:
-            done = dict(pickle.loads(data)) if status == 0 else {}
-        except (pickle.UnpicklingError, EOFError):
-            done = {}
-        results.update({i: done[i] if i in done else calls[i]() for i in group})
     return [results[i] for i in range(len(calls))]

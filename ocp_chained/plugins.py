@@ -139,7 +139,7 @@ def resolve_module_kind(text, kinds, register, allowed=None):
     kinds : callable
         ``() -> collection`` of the registered model kinds.
     register : callable
-        ``(kind, factory)``: registers a model factory.
+        ``(kind, factory)``: registers a model factory (its models then say ``kind``).
     allowed : bool, optional
         Whether importing user modules is allowed (default: inside :func:`allowing_modules`,
         i.e. ``--allow-module``).
@@ -175,5 +175,5 @@ def resolve_module_kind(text, kinds, register, allowed=None):
         raise ValueError(f"importing {module_name!r} raised {type(exc).__name__}: {exc}") from None
     if not callable(obj):
         raise ValueError(f"{text!r} is not a model factory (not callable)")
-    register(text, model_with_kind(obj, text))
+    register(text, obj)  # (the registry makes its models say the kind)
     return text

@@ -73,7 +73,7 @@ _CUSTOM_KEYS = ("states", "inputs", "dynamics", "outputs")
 # The initial state, one of: the problem's own state (the tracking error of a tracking
 # problem); the model's state before the error map (plant_x0 is its former name, still
 # read); the state of the [physical] plant, mapped through its transform and the error map.
-_INITIAL_KEYS = ("x0", "model_x0", "plant_x0", "physical_x0")
+INITIAL_KEYS = ("x0", "model_x0", "plant_x0", "physical_x0")
 SCHEMES = ("radau", "legendre")
 
 
@@ -726,10 +726,10 @@ class Problem:
         """``x0`` from the ``[boundary]`` table's one initial-state key (in the problem's
         coordinates: through the error map and the physical transform where given so)."""
         nx = self.model.nx
-        given = [k for k in _INITIAL_KEYS if b.get(k) is not None]  # null: "not given" (--set K=null)
+        given = [k for k in INITIAL_KEYS if b.get(k) is not None]  # null: "not given" (--set K=null)
         if len(given) != 1:
             raise ProblemError(f"boundary.{given[0] if given else 'x0'}",
-                               f"give exactly one of {', '.join('boundary.' + k for k in _INITIAL_KEYS)}")
+                               f"give exactly one of {', '.join('boundary.' + k for k in INITIAL_KEYS)}")
         key = given[0]
         field = f"boundary.{key}"
         if key == "x0":
@@ -770,10 +770,10 @@ class Problem:
         ProblemError
             Naming the field, as loading a problem file would.
         """
-        bad = [k for k in overrides if not k.startswith("boundary.") or k.split(".", 1)[1] not in _INITIAL_KEYS]
+        bad = [k for k in overrides if not k.startswith("boundary.") or k.split(".", 1)[1] not in INITIAL_KEYS]
         if bad:
             raise ValueError(f"{bad[0]}: not an initial-state key (expected one of "
-                             f"{', '.join('boundary.' + k for k in _INITIAL_KEYS)})")
+                             f"{', '.join('boundary.' + k for k in INITIAL_KEYS)})")
         data = apply_overrides(self.source_data, overrides)
         point = copy.copy(self)
         point.source_data = data

@@ -114,9 +114,9 @@ class _CompiledDRE:
     """
 
     def __init__(self, rhs, rtol, atol):
-        n, k = rhs.n, len(rhs.iu[0])
-        aux_rhs = next((M.aux_rhs for M in (rhs.A, rhs.B, rhs.Q, rhs.R) if M.aux is not None), None)
-        self.aux = next((M.aux for M in (rhs.A, rhs.B, rhs.Q, rhs.R) if M.aux is not None), None)
+        n, k = rhs.n, rhs.k
+        carrier = next((M for M in (rhs.A, rhs.B, rhs.Q, rhs.R) if M.aux is not None), None)
+        aux_rhs, self.aux = (None, None) if carrier is None else (carrier.aux_rhs, carrier.aux)
         nw = 0 if aux_rhs is None else aux_rhs.size1_in(1)
         t, w, p = ca.SX.sym("t"), ca.SX.sym("w", nw), ca.SX.sym("p", k)
         P = ca.SX.zeros(n, n)
@@ -149,7 +149,7 @@ class _CompiledDRE:
         if not err <= REFERENCE_TOL:
             raise RuntimeError(f"Riccati integration on [{span[0]:g}, {span[1]:g}]: the reference state "
                                f"integrated backward departs from the forward one by {err:.3g} (relative); "
-                               "the reference is unstable backward: pass method='LSODA'")
+                               "the reference is unstable backward (method='auto' then uses LSODA)")
 
 
 class DRESolution:
@@ -214,17 +214,23 @@ class DRESolution:
 def _solver(rhs, method, rtol, atol):
     """``sweep(t_hi, t_lo, P_hi) -> (dense output, nfev)`` of the chosen integrator."""
     compiled = all(M.compiled for M in (rhs.A, rhs.B, rhs.Q, rhs.R))
-    if method == "auto":
-        method = "cvodes" if compiled else "LSODA"
-    if method == "cvodes":
+    if method == "auto" and not compiled:
+        method = "LSODA"
+    if method in ("auto", "cvodes"):
         if not compiled:
             raise ValueError("method: 'cvodes' needs constant or CasADi data (A, B, Q, R); "
                              "use 'auto' or a SciPy method for Python callables")
         dre = _CompiledDRE(rhs, rtol, atol)
+        fallback = _solver(rhs, "LSODA", rtol, atol)[1] if method == "auto" else None
 
         def sweep(t_hi, t_lo, P_hi):
-            return dre.sweep(t_hi, t_lo, np.asarray(P_hi, dtype=float)[rhs.iu], (t_lo, t_hi)), dre.nfev
-        return method, sweep
+            try:
+                return dre.sweep(t_hi, t_lo, np.asarray(P_hi, dtype=float)[rhs.iu], (t_lo, t_hi)), dre.nfev
+            except RuntimeError:  # CVODES gave up, or the reference is unstable backward
+                if fallback is None:
+                    raise
+                return fallback(t_hi, t_lo, P_hi)
+        return "cvodes", sweep
     from scipy.integrate import solve_ivp
 
     jac = rhs.jac if method in ("Radau", "BDF", "LSODA") else None
@@ -264,7 +270,8 @@ def solve_dre(A, B, Q, R, t_span, terminal=None, *, method=METHOD, rtol=RTOL, at
     method : str, default "auto"
         ``"cvodes"``: compiled (CasADi's CVODES; constant or CasADi data only);
         a :func:`scipy.integrate.solve_ivp` method (the implicit ones get the analytic
-        Jacobian); ``"auto"``: ``"cvodes"`` where the data allow it, ``"LSODA"`` otherwise.
+        Jacobian); ``"auto"``: ``"cvodes"`` where the data allow it, ``"LSODA"`` otherwise
+        and where CVODES fails (e.g. a reference state unstable backward).
     rtol, atol : float, default 1e-12, 1e-14
 
     Returns
@@ -483,6 +490,8 @@ def terminal_weight(problem):
     solution of the nominal linear error system (:func:`solve_riccati`), so that
     ``1/2 x(tf)' S x(tf)`` approximates the cost beyond the horizon.
     """
-    if problem.terminal == "riccati":
-        return np.asarray(solve_riccati(problem).P(problem.tf))
+    if problem.terminal == "riccati":  # solved once per problem (a problem is not changed after loading)
+        if "_riccati_terminal" not in problem.__dict__:
+            problem._riccati_terminal = np.asarray(solve_riccati(problem).P(problem.tf))
+        return problem._riccati_terminal
     return problem.S

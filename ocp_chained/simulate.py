@@ -159,7 +159,7 @@ class Simulator:
             guards[mode](t, x) if mode in guards else 0,
             law.singular(t, x) if law.singular is not None else 0)]) for mode in fns}
         self._steps = {}
-        self._terminal = None
+        self._terminal = terminal_weight(p)  # S (for cost.terminal = "riccati": P(tf)), once
 
     def _error_state(self, t, q, xd):
         p = self.problem
@@ -375,9 +375,7 @@ class Simulator:
                 Xm, Um = self._loops[mode][1](grid[sel].reshape(1, -1), S[sel].T)
                 X[sel], U[sel] = np.array(Xm).T, np.array(Um).T
         J = S[:, -1]
-        if self._terminal is None:  # S (for cost.terminal = "riccati": P(tf)), once per simulator
-            self._terminal = (terminal_weight(p),)
-        Sw = self._terminal[0]
+        Sw = self._terminal
         cost = float(J[-1] + (0.5 * X[-1] @ Sw @ X[-1] if Sw is not None else 0.0))
         if stop is not None:  # the run ended on the singular surface: no cost on [t0, tf]
             cost = float("nan")

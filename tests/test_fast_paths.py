@@ -102,6 +102,13 @@ def test_forked_equals_serial_and_survives_a_dead_worker():
     calls = [lambda k=k: k * k for k in range(7)]
     assert forked(calls, workers=3) == forked(calls, workers=1) == [k * k for k in range(7)]
     parent = os.getpid()
+    pids = forked([os.getpid] * 3, workers=3)
+    assert pids[0] == parent and len(set(pids)) == 3  # the pieces really ran in the workers
+
+    def fails():
+        raise ValueError("in a worker")
+    with pytest.raises(ValueError, match="in a worker"):  # raised here, not silently redone here
+        forked([lambda: 1, fails], workers=2)
 
     def dies_in_a_worker():
         if os.getpid() != parent:
@@ -131,3 +138,24 @@ def test_indirect_check_time_budget(car):
     sol = solve_optimal(car)
     out = indirect_check(car, sol, budget_s=0.0)
     assert out["status"] == "skipped" and "time budget" in out["reason"]
+
+
+def test_auto_falls_back_to_lsoda_where_cvodes_fails(ppr, monkeypatch):
+    import ocp_chained.riccati as ric
+    monkeypatch.setattr(ric, "REFERENCE_TOL", 0.0)  # every backward reference now "departs"
+    with pytest.raises(RuntimeError, match="backward"):
+        solve_riccati(ppr, method="cvodes")
+    auto, lsoda = solve_riccati(ppr), solve_riccati(ppr, method="LSODA")
+    t = np.linspace(ppr.t0, ppr.tf, 101)
+    np.testing.assert_array_equal(auto.P(t), lsoda.P(t))  # the same SciPy integration
+
+
+def test_terminal_weight_is_solved_once_per_problem(monkeypatch):
+    import ocp_chained.riccati as ric
+    p = oc.load_problem("car_tracking", {"cost.terminal": "riccati"})
+    calls = []
+    real = ric.solve_riccati
+    monkeypatch.setattr(ric, "solve_riccati", lambda *a, **k: calls.append(1) or real(*a, **k))
+    S1, S2 = ric.terminal_weight(p), ric.terminal_weight(p)
+    assert len(calls) == 1 and S1 is S2
+    np.testing.assert_allclose(S1, real(p).P(p.tf), rtol=1e-12)

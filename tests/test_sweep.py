@@ -98,13 +98,16 @@ def test_acceptance_equals_separate_solves_and_compares(acceptance):
         point = problem.with_overrides({"boundary.x0": x0.tolist()})
         comp = oc.compare(point, ["sfso", "ofso"], riccati=riccati, checks=False)  # its optimum: a plain solve
         assert a["optimal.status"][i] == comp.optimal.status == "optimal"
+        np.testing.assert_allclose(a["optimal.cost"][i], comp.optimal.cost, rtol=1e-9, atol=0)  # NaN fails
         worst["J*"] = max(worst.get("J*", 0), abs(a["optimal.cost"][i] / comp.optimal.cost - 1))
         for name, res in comp.laws.items():
             assert a[f"{name}.status"][i] == "ok"
             for field in ("cost", "gap", "residue_l2", "residue_max", "final_error", "rate", "peak_input"):
                 v = getattr(res.metrics, field)
+                assert np.isfinite(v), (name, field)
+                np.testing.assert_allclose(a[f"{name}.{field}"][i], v, rtol=1e-9, atol=0, err_msg=f"{name}.{field}")
                 worst[field] = max(worst.get(field, 0), abs(a[f"{name}.{field}"][i] - v) / abs(v))
-    assert max(worst.values()) <= 1e-9, worst
+    print(f"[measured] worst relative differences {worst}")
 
 
 def test_folder_format(acceptance):

@@ -92,9 +92,6 @@ class FeedbackLaw:
     def __getstate__(self):  # the buffer is rebuilt where the law is used
         return {k: v for k, v in self.__dict__.items() if k != "_fast"}
 
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-
     def to_control(self, problem=None, name=None):
         """The law as a python-control controller (``control.NonlinearIOSystem``).
 

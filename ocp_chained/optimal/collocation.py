@@ -696,6 +696,7 @@ def mesh_convergence(collocation, solution, refinements=2, x0=None, expand=False
             merged = sn[::2]
             meshes.append(merged if merged[-1] == sn[-1] else np.append(merged, sn[-1]))
         else:
+            check_memory(p, collocation.scheme.degree, 2 * (sn.size - 1), "convergence")
             meshes.append(np.sort(np.concatenate([sn, 0.5 * (sn[:-1] + sn[1:])])))
     if len(meshes) < 2:
         return {"status": "skipped", "reason": f"a mesh of {collocation.N} interval(s) has no coarser level"}

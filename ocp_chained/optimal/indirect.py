@@ -79,6 +79,7 @@ class IndirectCheck:
         self._u = ca.Function("u_star", [t, y, xd], [u_star])
         self._L = ca.Function("L", [t, y, xd], [L_s])
         self._mapped = {}
+        self._S = terminal_weight(p)  # (for cost.terminal = "riccati": one Riccati solve)
 
     def _xd(self, t):
         p = self.problem
@@ -113,10 +114,9 @@ class IndirectCheck:
         tq = (0.5 * (b - a)[:, None] * (nodes[None, :] + 1) + a[:, None]).ravel()
         L = self._call(self._L, tq, sol.sol(tq)).ravel().reshape(a.size, nodes.size)
         J = float(np.sum(0.5 * (b - a) * (L @ weights)))
-        S = terminal_weight(self.problem)
-        if S is not None:
+        if self._S is not None:
             xT = sol.y[:self.problem.nx, -1]
-            J += 0.5 * float(xT @ S @ xT)
+            J += 0.5 * float(xT @ self._S @ xT)
         return J
 
     def run(self, solution, tol=1e-8, max_nodes=50000, budget_s=10.0):
@@ -147,8 +147,7 @@ class IndirectCheck:
         p = self.problem
         nx = p.nx
         x0 = solution.x[0]
-        S = terminal_weight(p)
-        S = np.zeros((nx, nx)) if S is None else np.asarray(S)
+        S = np.zeros((nx, nx)) if self._S is None else np.asarray(self._S)
         I, Z = np.eye(nx), np.zeros((nx, nx))
         if p.xf is not None:
             xf = p.xf

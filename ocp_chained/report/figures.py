@@ -21,7 +21,8 @@ from matplotlib.ticker import FuncFormatter, NullFormatter, NullLocator
 from ..analysis import running_cost_history
 from ..models.second_order import ppr_lbar
 from .physical import physical_path
-from .render import render_all, thin
+from ..parallel import forked
+from .render import thin
 
 DPI = 110
 OPT_STYLE = {"color": "black", "lw": 2.2, "alpha": 0.55, "label": "optimum"}
@@ -257,12 +258,13 @@ def _ppr_lbar(problem):
 
 def build_figures(comp, eigen, ucc=None, workers=None):
     """All figures of a comparison, in report order, drawn by ``workers`` processes
-    (:func:`~ocp_chained.report.render.render_all`; the PNGs are the same for any number).
+    (:func:`~ocp_chained.parallel.forked`: Agg is deterministic and the PNGs carry no date,
+    so the bytes are the same for any number).
 
     ``eigen`` is ``(t, eigenvalues of P(t))`` on the horizon (:func:`riccati_eigenvalues`).
     """
     specs = figure_specs(comp, eigen, ucc)
-    pngs = render_all([lambda draw=draw: draw(_png) for *_, draw in specs], workers)
+    pngs = forked([lambda draw=draw: draw(_png) for *_, draw in specs], workers)
     return [Figure(key, title, caption, source, png) for (key, title, caption, source, _), png in zip(specs, pngs)]
 
 

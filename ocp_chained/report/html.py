@@ -80,13 +80,14 @@ def _timing_line(comp, timestamp):
 
 def problem_section(comp):
     p = comp.problem
+    S = terminal_weight(p)
     rows = [("name", html.escape(p.name)), ("model", html.escape(p.model.kind)),
             ("states x", ", ".join(map(html.escape, p.state_names))),
             ("inputs u", ", ".join(map(html.escape, p.input_names))),
             ("horizon", f"[{_fmt(p.t0)}, {_fmt(p.tf)}]"), ("x(t0)", _vector(p.x0)),
             ("x(tf)", "free" if p.xf is None else _vector(p.xf)),
             ("Q", _matrix(p.Q)), ("R", _matrix(p.R)),
-            ("terminal weight S", "none" if terminal_weight(p) is None else _matrix(terminal_weight(p)))]
+            ("terminal weight S", "none" if S is None else _matrix(S))]
     if p.is_tracking:
         rows[1:1] = [("tracking error", html.escape(p.error)),
                      ("reference u_d(t)", "; ".join(f"<code>{html.escape(e)}</code>"

@@ -1,22 +1,9 @@
-"""Rendering a report's figures: in parallel worker processes when there are cores to spare,
-and with dense lines thinned to what the pixels can show.
-
-Each figure is drawn by a callable that returns its PNG bytes; the bytes do not depend on
-the process that drew them (Agg is deterministic, the PNGs carry no date), so a page is
-byte-identical whether its figures were drawn in one process or several.
-"""
+"""Dense lines thinned to what the pixels of a report figure can show."""
 from __future__ import annotations
 
 import numpy as np
 
-from ..parallel import forked
-
-__all__ = ["render_all", "thin"]
-
-
-def render_all(draws, workers=None):
-    """The PNG bytes of ``draws`` (callables), drawn in parallel (:func:`ocp_chained.parallel.forked`)."""
-    return forked(draws, workers)
+__all__ = ["thin"]
 
 
 def thin(t, y, pixels):

@@ -335,13 +335,18 @@ def _differences(base, data, prefix=""):
             yield f"{prefix}{key}", value
 
 
+def problem_argument(info):
+    """What a command names the sweep's problem by: its file, or its built-in name."""
+    return str(info.get("problem_file") or info["problem"])
+
+
 def named_problem(info):
     """The problem of ``sweep.json``'s name loaded afresh (its file, not the sweep's results):
     ``(resolved data, data as given)``, or ``None`` when no such problem loads."""
     from ..problem import load_problem  # the named problem file only: no solve
 
     try:
-        problem = load_problem(str(info["problem"]))
+        problem = load_problem(problem_argument(info))
     except (ValueError, OSError):
         return None
     return json.loads(problem.to_json()), problem.source_data
@@ -399,7 +404,7 @@ def _base_vector(data, name):
 
 def reproduce_command(data, i, law):
     """The ``ocp-chained compare`` command line that reproduces row ``i`` for ``law``."""
-    args = ["ocp-chained", "compare", str(data.info["problem"])]
+    args = ["ocp-chained", "compare", problem_argument(data.info)]
     for key, value in point_sets(data, i).items():
         args += ["--set", f"{key}={json.dumps(value, separators=(',', ':'))}"]
     args += ["--laws", law]

@@ -16,7 +16,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 from matplotlib.ticker import FuncFormatter
 
-from .figures import _colors, _png, _subplots
+from .figures import _colors, _png, _power_label, _subplots
 
 MAX_DRAWN = 10_000
 """The most points (or heat-map cells) a figure draws."""
@@ -84,14 +84,17 @@ def _norm(values):
 
 
 def _log_scale(ax, which):
-    """A log axis whose minor ticks are labelled at 2 and 5 only (no overlapping labels)."""
+    """A log axis labelled as the report's are (plain text, no mathtext); minor ticks are
+    labelled at 2 and 5 only (no overlapping labels)."""
     (ax.set_xscale if which == "x" else ax.set_yscale)("log")
-    (ax.xaxis if which == "x" else ax.yaxis).set_minor_formatter(FuncFormatter(_minor_label))
+    axis = ax.xaxis if which == "x" else ax.yaxis
+    axis.set_major_formatter(FuncFormatter(_power_label))
+    axis.set_minor_formatter(FuncFormatter(_minor_label))
 
 
 def _minor_label(value, _):
     mantissa, exponent = f"{value:.0e}".split("e")
-    return rf"${mantissa}\times10^{{{int(exponent)}}}$" if mantissa in ("2", "5") else ""
+    return f"{mantissa}×{_power_label(10.0 ** int(exponent))}" if mantissa in ("2", "5") else ""
 
 
 def _axis_scale(ax, which, axis):

@@ -22,6 +22,8 @@ import html
 
 import numpy as np
 
+from ..analysis import trapezoid
+
 from ..laws.x4 import chained_trajectory, uses_manifolds
 from ..models.aerial import VEHICLES
 from .figures import OPT_STYLE, Figure, _colors, _png, _subplots
@@ -175,8 +177,8 @@ def x4_figures(comp):
 def _cost_parts(p, t, x, u):
     """``1/2 ∫ (x - x_ref)'Q(x - x_ref)`` and, per input, ``1/2 ∫ R_jj (u_j - u_ref_j)^2`` (trapezoid)."""
     e, du = x - p.state_target(t), u - p.input_target(t)
-    state = float(np.trapezoid(0.5 * np.einsum("ki,ij,kj->k", e, p.Q, e), t))
-    return state, [float(np.trapezoid(0.5 * p.R[j, j] * du[:, j] ** 2, t)) for j in range(p.nu)]
+    state = float(trapezoid(0.5 * np.einsum("ki,ij,kj->k", e, p.Q, e), t))
+    return state, [float(trapezoid(0.5 * p.R[j, j] * du[:, j] ** 2, t)) for j in range(p.nu)]
 
 
 def _fmt(v, digits=4):

@@ -126,7 +126,7 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
     from ..presets import load_preset
     from ..problem import Problem, load_problem
     from .executors import make_executor
-    from .progress import Progress
+    from .progress import Progress, check_mode
 
     if not isinstance(problem, Problem):
         problem = load_problem(problem)
@@ -151,6 +151,7 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
                + ([f"optimal.{f}" for f in OPTIMAL_FIELDS] if optimum else [])
                + [f"{name}.{f}" for name in names for f in LAW_FIELDS] + ["error"])
     meta = {"kind": "ocp-chained sweep", "format": 1, "problem": problem.name,
+            "problem_file": _problem_file(problem),
             "problem_data": json.loads(problem.to_json()),
             "over": [{"key": a.key, "spec": a.spec, "values": a.values} for a in grid.axes],
             "combine": combine, "laws": names, "optimum": bool(optimum),
@@ -160,6 +161,7 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
             "run_id": uuid.uuid4().hex, "started": datetime.datetime.now(datetime.timezone.utc).isoformat(),
             "elapsed_s": 0.0, "executor": None, "workers": None, "chunk_size": size,
             "law_points": LAW_POINTS, "keep_trajectories": bool(keep_trajectories)}
+    check_mode(progress)  # (before any file is written)
     out = Path(tempfile.mkdtemp(prefix="ocp-sweep-")) if out is None else Path(out)
     start = time.perf_counter()
     folder = SweepFolder(out, meta, resume, expected_bytes=n * len(columns) * 40)
@@ -169,9 +171,10 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
     run = None
     try:
         x0s = np.full((n, problem.nx), np.nan)
-        _validate(problem, grid, x0s, first_of_each_problem=True)  # the quick errors first
+        groups = {}  # each distinct problem built once for both passes
+        _validate(problem, grid, x0s, groups, first_of_each_problem=True)  # the quick errors first
         run = make_executor(executor, workers, scheduler)
-        _validate(problem, grid, x0s)
+        _validate(problem, grid, x0s, groups)
         meta.update(executor=run.name, workers=run.workers)
         done = folder.done()
         folder.start()
@@ -203,6 +206,16 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
     return Sweep(out, meta, computed=computed, elapsed=time.perf_counter() - start)
 
 
+def _problem_file(problem):
+    """The problem's file where it is not a built-in one (what a command must name), else None."""
+    from ..resources import builtin_names, builtin_path
+    if problem.source is None:
+        return None
+    if problem.name in builtin_names("problems") and Path(problem.source) == builtin_path("problems", problem.name):
+        return None
+    return str(Path(problem.source).resolve())
+
+
 def _task(settings, grid, chunk, size, x0s, problem):
     points = []
     for i in range(chunk * size, min((chunk + 1) * size, grid.size)):
@@ -211,10 +224,11 @@ def _task(settings, grid, chunk, size, x0s, problem):
     return {**settings, "chunk": chunk, "points": points}
 
 
-def _validate(problem, grid, x0s, first_of_each_problem=False):
+def _validate(problem, grid, x0s, groups, first_of_each_problem=False):
     """Validate every point's problem before any work, filling its initial state into the
     rows of ``x0s`` that are still NaN; with ``first_of_each_problem`` only the first point
     of each distinct problem (initial state aside), which finds most bad values at once.
+    ``groups`` (structural overrides as JSON -> problem, or None) is filled and reused.
 
     Raises
     ------
@@ -222,7 +236,7 @@ def _validate(problem, grid, x0s, first_of_each_problem=False):
         ``"--over KEY=VALUE: ..."`` naming the swept key (and value) the problem rejects.
     """
     from ..problem import ProblemError
-    seen, groups = set(), {}
+    seen = set()
     for i in range(grid.size):
         if not np.isnan(x0s[i, 0]):
             continue
@@ -307,7 +321,10 @@ class Sweep:
 
     def summary_lines(self):
         """A short summary: points, optimum statuses, per law the status counts and gaps."""
-        a, m = self.arrays(), self.meta
+        m = self.meta
+        wanted = ["optimal.status"] + [f"{law}.{f}" for law in m["laws"] for f in ("status", "gap")]
+        with np.load(self.path / SWEEP_NPZ) as data:  # (not the trajectories a sweep may keep)
+            a = {k: data[k] for k in wanted if k in data.files}
         lines = [f"{m['problem']}: sweep of {m['n_points']} points over "
                  + ", ".join(o["key"] for o in m["over"])
                  + f" ({m['combine']}); {self.computed} computed now in {self.elapsed:.1f} s"]

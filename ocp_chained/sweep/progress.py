@@ -13,6 +13,13 @@ __all__ = ["Progress", "LINE_SECONDS"]
 LINE_SECONDS = 2.0
 
 
+def check_mode(mode):
+    """``mode`` if it is a progress mode of :class:`Progress`, else ``ValueError`` naming it."""
+    if mode not in (None, False, "auto", "bar", "lines") and not callable(mode):
+        raise ValueError(f"progress: expected None, 'auto', 'bar', 'lines' or a callable, got {mode!r}")
+    return mode
+
+
 class Progress:
     """Counts finished points and shows them.
 
@@ -34,9 +41,7 @@ class Progress:
         self.stream = stream or sys.stderr
         if mode == "auto":
             mode = "bar" if getattr(self.stream, "isatty", lambda: False)() else "lines"
-        if mode not in (None, False, "bar", "lines") and not callable(mode):
-            raise ValueError(f"progress: expected None, 'auto', 'bar', 'lines' or a callable, got {mode!r}")
-        self.mode = mode
+        self.mode = check_mode(mode)
         self._start = self._last = time.perf_counter()
         self._bar = None
         if mode == "bar":

@@ -159,15 +159,15 @@ class _Group:
 
 
 def _group(task, point):
-    from ..problem import Problem
+    from ..problem import Problem, apply_overrides
     key = group_key(task["problem"]["data"], point["structural"],
                     [task["solver"], task["laws"], task["checks"]])
     if key in _GROUPS:
         _GROUPS.move_to_end(key)
         return _GROUPS[key]
     spec = task["problem"]
-    base = Problem(spec["data"], name=spec["name"], source=spec["source"])
-    group = _Group(base.with_overrides({**point["structural"], **point["initial"]}), task)
+    data = apply_overrides(spec["data"], {**point["structural"], **point["initial"]})
+    group = _Group(Problem(data, name=spec["name"], source=spec["source"]), task)
     _GROUPS[key] = group
     while len(_GROUPS) > MAX_GROUPS:
         _GROUPS.popitem(last=False)
@@ -206,7 +206,7 @@ def run_chunk(task):
     Parameters
     ----------
     task : dict
-        Built by :func:`ocp_chained.sweep.store.chunk_tasks`: ``chunk`` (index), ``points``
+        Built by :func:`ocp_chained.sweep.sweep._task`: ``chunk`` (index), ``points``
         (each with ``point``, ``structural`` and ``initial`` overrides, validated ``x0``),
         ``problem`` (``data``, ``name``, ``source``), ``laws``, ``optimum``, ``solver``,
         ``checks``, ``n_points``, ``keep_trajectories``.

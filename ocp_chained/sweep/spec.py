@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..expressions import constant
+from ..problem import INITIAL_KEYS as _PROBLEM_INITIAL_KEYS
 
 __all__ = ["Axis", "Grid", "MAX_POINTS", "INITIAL_KEYS", "parse_spec", "parse_key", "make_grid", "point_overrides"]
 
@@ -35,7 +36,7 @@ MAX_POINTS = 1_000_000
 MAX_KEYS = 16
 """The most swept keys."""
 
-INITIAL_KEYS = ("boundary.x0", "boundary.model_x0", "boundary.plant_x0", "boundary.physical_x0")
+INITIAL_KEYS = tuple("boundary." + key for key in _PROBLEM_INITIAL_KEYS)
 """Keys of the initial state: sweeping only these keeps the problem (and its NLP) the same."""
 
 _KEY = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*)(?:\[(\d+)\])?$")
