@@ -250,7 +250,7 @@ def cmd_report(args):
         from . import report  # noqa: F401
 
     def ucc():  # the page's UCC report: a third piece of work, in a worker of its own
-        from .report import ucc_for_report
+        from .gramians import ucc_for_report
         return None if problem.simulation["integrator"] == "fixed" else ucc_for_report(problem)
 
     with ResultFolder(args.out or ".", expected_bytes=REPORT_BYTES) as folder:  # checked and locked first
@@ -487,6 +487,23 @@ def main(argv=None):
         return 130
 
 
+def run(argv=None):
+    """The ``ocp-chained`` console script: :func:`main`, then end the process at once.
+
+    When :func:`main` returns, everything of the run is written and closed (result folders,
+    process pools, Dask clients and clusters); what remains is the interpreter freeing the
+    CasADi and NumPy objects one by one (about 0.1 s after a report), which ``os._exit``
+    skips. In-process callers (tests, notebooks) call :func:`main`, which returns the code.
+    """
+    code = main(argv)
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except BrokenPipeError:
+        code = code or 128 + signal.SIGPIPE
+    os._exit(code)
+
+
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
     """Warnings (e.g. a plugin that failed to load) as one line on stderr."""
     print(f"ocp-chained: warning: {_one_line(message)}", file=sys.stderr)
@@ -498,4 +515,4 @@ def _one_line(exc):
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()

@@ -156,7 +156,7 @@ class Comparison:
         ValueError
             For a key that is not a figure of this comparison (listing those that are).
         """
-        from .report import ucc_for_report
+        from .gramians import ucc_for_report
         from .report.figures import figure_specs, riccati_eigenvalues
         ucc = ucc_for_report(self.problem) if key == "ucc" else None
         specs = {spec[0]: spec[4] for spec in figure_specs(self, riccati_eigenvalues(self), ucc)}

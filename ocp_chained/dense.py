@@ -45,8 +45,25 @@ def _hermite5(s, h, y0, d0, c0, y1, d1, c1):
             + h * (-4 * s3 + 7 * s4 - 3 * s5) * d1 + h * h * 0.5 * (s3 - 2 * s4 + s5) * c1)
 
 
+def _power_coefficients(h, y0, d0, c0, y1, d1, c1):
+    """The interpolant of :func:`_hermite5` as ``sum_p a_p s^p``: ``a`` of shape ``(N, 6, k)``."""
+    d0, d1, c0, c1 = h * d0, h * d1, 0.5 * h * h * c0, 0.5 * h * h * c1
+    dy = y1 - y0
+    return np.stack([y0, d0, c0, 10 * dy - 6 * d0 - 4 * d1 - 3 * c0 + c1,
+                     -15 * dy + 8 * d0 + 7 * d1 + 3 * c0 - 2 * c1, 6 * dy - 3 * d0 - 3 * d1 - c0 + c1], axis=1)
+
+
+COEFFICIENT_BYTES = 64 << 20
+"""Above this size a :class:`HermiteDense` keeps no power coefficients (it evaluates the
+Hermite form from the samples instead, a little slower)."""
+
+
 class HermiteDense:
     """``y(t)`` from samples ``y``, ``y'``, ``y''`` (``(K, k)`` each) at increasing ``times``.
+
+    The first call turns the samples into power-basis coefficients per interval (six times
+    the samples' memory, up to :data:`COEFFICIENT_BYTES`), so that a call is one gather and
+    one small product; the values equal the Hermite form's to rounding.
 
     Attributes
     ----------
@@ -58,6 +75,12 @@ class HermiteDense:
     def __init__(self, times, y, dy, ddy, error_estimate=None):
         self.times, self.y, self.dy, self.ddy = times, y, dy, ddy
         self.error_estimate = error_estimate
+        self._coefficients = None
+
+    def part(self, columns):
+        """The interpolant of the components ``columns`` (a slice or index array) only."""
+        return HermiteDense(self.times, self.y[:, columns], self.dy[:, columns], self.ddy[:, columns],
+                            self.error_estimate)
 
     def __call__(self, t):
         """``y(t)`` as ``(k, len(t))``, like SciPy's dense output (clamped to the end intervals)."""
@@ -65,8 +88,15 @@ class HermiteDense:
         x = self.times
         i = np.clip(np.searchsorted(x, t, side="right") - 1, 0, x.size - 2)
         j = i + 1
-        h = (x[j] - x[i])[:, None]
-        s = (t - x[i])[:, None] / h
+        h = x[j] - x[i]
+        s = (t - x[i]) / h
+        if self._coefficients is None and 6 * self.y.nbytes <= COEFFICIENT_BYTES:
+            hh = np.diff(x)[:, None]
+            self._coefficients = _power_coefficients(hh, self.y[:-1], self.dy[:-1], self.ddy[:-1],
+                                                     self.y[1:], self.dy[1:], self.ddy[1:])
+        if self._coefficients is not None:
+            return np.einsum("np,npk->kn", np.vander(s, 6, increasing=True), self._coefficients[i])
+        h, s = h[:, None], s[:, None]
         return _hermite5(s, h, self.y[i], self.dy[i], self.ddy[i], self.y[j], self.dy[j], self.ddy[j]).T
 
 

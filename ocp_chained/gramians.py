@@ -23,7 +23,7 @@ import numpy as np
 
 from .ltv import LTVSystem, gauss_legendre, nominal_system
 
-__all__ = ["gramian", "GramianReport", "gramian_report", "ucc_report", "uco_report"]
+__all__ = ["gramian", "GramianReport", "gramian_report", "ucc_report", "uco_report", "ucc_for_report"]
 
 _EPS = np.finfo(float).eps
 _QUAD_CHUNK = 1 << 18  # quadrature nodes evaluated per batch (memory bound)
@@ -311,6 +311,13 @@ def ucc_report(source, window, *, t=None, num=401, nominal="auto", **options):
     """
     return _report(source, window, "controllability", t, num, nominal, options)
 
+
+
+def ucc_for_report(problem):
+    """The UCC report a comparison page shows: :func:`ucc_report` of ``problem`` with the
+    window 20 or a third of the horizon, whichever is shorter, on 201 window starts."""
+    window = min(20.0, (problem.tf - problem.t0) / 3)
+    return ucc_report(problem, window=window, num=201)
 
 def uco_report(source, window, *, t=None, num=401, nominal="auto", **options):
     """Uniform complete observability report (Def. 4, eq. 16); as :func:`ucc_report`."""

@@ -274,6 +274,10 @@ class LTVSystem:
         return sol.sol
 
     def _X(self, t):
+        if t.size > 64:  # window starts repeat once per quadrature node: evaluate each once
+            u, back = np.unique(t, return_inverse=True)
+            if 2 * u.size <= t.size:
+                return self._fundamental(u).T.reshape(u.size, self.n, self.n)[back]
         return self._fundamental(t).T.reshape(t.size, self.n, self.n)
 
     def transition(self, t, tau):
@@ -320,7 +324,7 @@ def _compiled_fundamental(A, n, lo, hi, rtol, atol):
     y0 = np.r_[np.eye(n).ravel(), np.asarray(A.aux(np.array([lo]))).ravel() if nw else np.zeros(0)]
     dense = CompiledFlow(t, ca.vertcat(y, w), ydot, rtol, atol).solve(lo, hi - lo, y0, 10 * rtol,
                                                                         columns=slice(0, n * n))
-    return lambda s: dense(s)[:n * n]
+    return dense.part(slice(0, n * n))
 
 
 class ChainedNominal(LTVSystem):

@@ -190,9 +190,14 @@ class SolverSettings:
         timing output, and print level at least 5 (one line per iteration) when ``verbose``."""
         level = max(self.print_level, 5) if verbose else self.print_level
         extra = {f"ipopt.{k}": v for k, v in self.ipopt.items()}
+        # MUMPS with the AMD ordering (unless the [ipopt] table says otherwise): its symbolic
+        # analysis, redone at every solve, takes 4 ms where Ipopt's automatic choice took up to
+        # 22 ms (car_tracking, N = 400, a warm start: 47 -> 28 ms); iterations and optima
+        # (to 1e-15) are the same on every built-in problem
+        ordering = {"ipopt.mumps_pivot_order": 0} if self.linear_solver == "mumps" else {}
         return {"ipopt.tol": self.tol, "ipopt.max_iter": self.max_iter,
                 "ipopt.print_level": level, "ipopt.linear_solver": self.linear_solver,
-                "ipopt.bound_relax_factor": 0.0, "ipopt.honor_original_bounds": "yes", **extra,
+                "ipopt.bound_relax_factor": 0.0, "ipopt.honor_original_bounds": "yes", **ordering, **extra,
                 "ipopt.hessian_approximation": "exact", "ipopt.sb": "yes",
                 "print_time": False}
 

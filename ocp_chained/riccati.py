@@ -212,7 +212,8 @@ class DRESolution:
 
 
 def _solver(rhs, method, rtol, atol):
-    """``sweep(t_hi, t_lo, P_hi) -> (dense output, nfev)`` of the chosen integrator."""
+    """``sweep(t_hi, t_lo, P_hi) -> (dense output, nfev, method used)`` of the chosen integrator
+    (``"auto"``: CVODES, or LSODA for a sweep where CVODES fails)."""
     compiled = all(M.compiled for M in (rhs.A, rhs.B, rhs.Q, rhs.R))
     if method == "auto" and not compiled:
         method = "LSODA"
@@ -221,16 +222,15 @@ def _solver(rhs, method, rtol, atol):
             raise ValueError("method: 'cvodes' needs constant or CasADi data (A, B, Q, R); "
                              "use 'auto' or a SciPy method for Python callables")
         dre = _CompiledDRE(rhs, rtol, atol)
-        fallback = _solver(rhs, "LSODA", rtol, atol)[1] if method == "auto" else None
 
         def sweep(t_hi, t_lo, P_hi):
             try:
-                return dre.sweep(t_hi, t_lo, np.asarray(P_hi, dtype=float)[rhs.iu], (t_lo, t_hi)), dre.nfev
+                return dre.sweep(t_hi, t_lo, np.asarray(P_hi, dtype=float)[rhs.iu], (t_lo, t_hi)), dre.nfev, "cvodes"
             except RuntimeError:  # CVODES gave up, or the reference is unstable backward
-                if fallback is None:
+                if method != "auto":
                     raise
-                return fallback(t_hi, t_lo, P_hi)
-        return "cvodes", sweep
+                return _solver(rhs, "LSODA", rtol, atol)(t_hi, t_lo, P_hi)  # SciPy: loaded only here
+        return sweep
     from scipy.integrate import solve_ivp
 
     jac = rhs.jac if method in ("Radau", "BDF", "LSODA") else None
@@ -240,8 +240,8 @@ def _solver(rhs, method, rtol, atol):
                         rtol=rtol, atol=atol, jac=jac, dense_output=True)
         if not sol.success:
             raise RuntimeError(f"Riccati integration on [{t_lo:g}, {t_hi:g}] failed: {sol.message}")
-        return sol.sol, sol.nfev
-    return method, sweep
+        return sol.sol, sol.nfev, method
+    return sweep
 
 
 def _terminal(rhs, terminal):
@@ -282,8 +282,7 @@ def solve_dre(A, B, Q, R, t_span, terminal=None, *, method=METHOD, rtol=RTOL, at
     lo, hi = float(t_span[0]), float(t_span[1])
     if not hi > lo:
         raise ValueError(f"t_span: expected (t_lo, t_hi) with t_lo < t_hi, got {t_span!r}")
-    method, sweep = _solver(rhs, method, rtol, atol)
-    sol, nfev = sweep(hi, lo, _terminal(rhs, terminal))
+    sol, nfev, method = _solver(rhs, method, rtol, atol)(hi, lo, _terminal(rhs, terminal))
     return DRESolution(rhs, sol, (lo, hi), nfev=nfev, method=method)
 
 
@@ -322,10 +321,10 @@ def solve_periodic_dre(A, B, Q, R, t0, period, terminal=None, *, tol=1e-10, max_
         raise ValueError(f"period: expected a positive number, got {period!r}")
     lo, hi = float(t0), float(t0) + float(period)
     s = np.linspace(lo, hi, grid)
-    method, sweep = _solver(rhs, method, rtol, atol)
+    sweep = _solver(rhs, method, rtol, atol)
     P_hi, prev, diff = _terminal(rhs, terminal), None, np.nan
     for k in range(1, max_periods + 1):
-        sol, nfev = sweep(hi, lo, P_hi)
+        sol, nfev, method = sweep(hi, lo, P_hi)
         vals = sol(s)[:rhs.k]
         if prev is not None:
             diff = np.linalg.norm(rhs.sym((vals - prev).T), ord=2, axis=(1, 2)).max()

@@ -148,6 +148,7 @@ def test_auto_falls_back_to_lsoda_where_cvodes_fails(ppr, monkeypatch):
     auto, lsoda = solve_riccati(ppr), solve_riccati(ppr, method="LSODA")
     t = np.linspace(ppr.t0, ppr.tf, 101)
     np.testing.assert_array_equal(auto.P(t), lsoda.P(t))  # the same SciPy integration
+    assert getattr(auto, "dre", auto).method == "LSODA"  # and the solution says so
 
 
 def test_terminal_weight_is_solved_once_per_problem(monkeypatch):

@@ -78,6 +78,7 @@ projected onto the input bounds.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -105,6 +106,11 @@ GUESS_AMPLITUDE = 0.1
 _WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-9,
                  "ipopt.warm_start_slack_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9,
                  "ipopt.mu_init": 1e-6}
+
+
+@functools.lru_cache(maxsize=16)
+def _scheme(cls, name, degree):
+    return cls._build(name, degree)
 
 
 @dataclass(frozen=True)
@@ -139,8 +145,12 @@ class CollocationScheme:
 
     @classmethod
     def make(cls, name, degree):
-        """Build the scheme ``name`` ("radau" or "legendre") of ``degree`` points."""
-        d = int(degree)
+        """The scheme ``name`` ("radau" or "legendre") of ``degree`` points (built once per
+        name and degree; its arrays are read-only)."""
+        return _scheme(cls, str(name), int(degree))
+
+    @classmethod
+    def _build(cls, name, d):
         pts = np.array(ca.collocation_points(d, name))
         tau = np.append(0.0, pts)
         state = [lagrange_basis(tau, r) for r in range(d + 1)]
@@ -150,8 +160,10 @@ class CollocationScheme:
         b = np.array([np.polyint(p)(1.0) for p in ctrl])
         if name == "radau":  # exact values where the basis is exact
             D = np.eye(d + 1)[d]
-        return cls(name, d, tau, C, D, b, np.array([p(0.0) for p in ctrl]),
-                   np.array([p(1.0) for p in ctrl]))
+        arrays = [tau, C, D, b, np.array([p(0.0) for p in ctrl]), np.array([p(1.0) for p in ctrl])]
+        for a in arrays:
+            a.setflags(write=False)
+        return cls(name, d, *arrays)
 
     @property
     def end_is_point(self):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import datetime as _dt
 
 from ..analysis import gap_time, running_cost_history
-from ..gramians import ucc_report
+from ..gramians import ucc_for_report
 from .figures import build_figures, riccati_eigenvalues
 from .html import render
 from .output import write_report
@@ -19,12 +19,6 @@ from .switching import robustness_for_report, switching_figures, switching_secti
 from .x4 import x4_figures, x4_section
 
 __all__ = ["report", "ucc_for_report"]
-
-
-def ucc_for_report(problem):
-    """The UCC report shown in the report (window: 20 or a third of the horizon)."""
-    window = min(20.0, (problem.tf - problem.t0) / 3)
-    return ucc_report(problem, window=window, num=201)
 
 
 def report(comparison, out_dir, progress=None, timestamp=None, ucc=None):

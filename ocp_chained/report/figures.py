@@ -64,6 +64,27 @@ def _power_label(value, _pos=None):
     return f"{value:.3g}"
 
 
+MARGINS_IN = {"left": 0.95, "right": 0.2, "bottom": 0.55, "top": 0.42, "wspace": 1.0, "hspace": 0.22}
+"""The page's figure margins in inches: room for tick labels of up to about seven characters
+and an axis label on the left and below, a title above, the next column's labels between
+columns; rows share their x axis (no tick labels between them)."""
+
+
+def _layout(fig):
+    """Fixed margins (:data:`MARGINS_IN`) for the subplot grid of ``fig``.
+
+    ``tight_layout`` measures every text of the figure first, about 40 % of its drawing time;
+    the page's figures are few shapes with short labels, so fixed margins do (a test checks
+    that no text leaves the figure and that no two axes overlap on the built-in problems)."""
+    w, h = fig.get_size_inches()
+    rows, cols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry()
+    m = MARGINS_IN
+    width = (w - m["left"] - m["right"] - (cols - 1) * m["wspace"]) / cols
+    height = (h - m["bottom"] - m["top"] - (rows - 1) * m["hspace"]) / rows
+    fig.subplots_adjust(left=m["left"] / w, right=1 - m["right"] / w, bottom=m["bottom"] / h,
+                        top=1 - m["top"] / h, wspace=m["wspace"] / width, hspace=m["hspace"] / height)
+
+
 def _finish(fig, ax, xlabel, ylabel, title, log=False, ncol=1, render=_png):
     """Labels, grid, legend and layout of a one-axis figure; returns ``render(fig)`` (its PNG)."""
     if log:
@@ -78,7 +99,7 @@ def _finish(fig, ax, xlabel, ylabel, title, log=False, ncol=1, render=_png):
     ax.grid(alpha=0.3, which="both" if log else "major")
     ax.legend(fontsize=8, ncol=ncol)
     ax.set_title(title)
-    fig.tight_layout()
+    _layout(fig)
     return render(fig)
 
 
@@ -118,7 +139,7 @@ def errors_figure(comp, colors, render=_png):
     for ax in axes[-1]:
         ax.set_xlabel("t")
     fig.suptitle("Tracking errors" if p.is_tracking else "States")
-    fig.tight_layout()
+    _layout(fig)
     return render(fig)
 
 
@@ -133,7 +154,7 @@ def controls_figure(comp, colors, render=_png):
     axes[0, 0].legend(fontsize=8, ncol=3)
     axes[-1, 0].set_xlabel("t")
     fig.suptitle("Feedback controls" + (" v = u - u_d" if p.is_tracking else ""))
-    fig.tight_layout()
+    _layout(fig)
     return render(fig)
 
 
@@ -230,7 +251,7 @@ def ppr_coordinates_figure(comp, name, mechanical, render=_png):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, ncol=3)
     a2.set_xlabel("t")
-    fig.tight_layout()
+    _layout(fig)
     return render(fig)
 
 
