@@ -51,7 +51,8 @@ import ocp_chained as oc
 from ocp_chained.optimal import Collocation
 from ocp_chained.presets import resolve_settings
 p = oc.load_problem("car_tracking"); s = resolve_settings(p, "default", N=800)
-Collocation(p, resolve_settings(p, "default", N=20)).solve()  # CasADi/Ipopt loaded and warm
+w = oc.load_problem("car_tracking")  # CasADi/Ipopt loaded and warm on another problem object, so the
+Collocation(w, resolve_settings(w, "default", N=20)).solve()  # timed build makes all its own parts
 t = time.perf_counter(); sol = Collocation(p, s).solve(); dt = time.perf_counter() - t
 print(json.dumps({"seconds": dt, "cost": sol.cost, "iterations": sol.iterations}))
 """,
@@ -61,7 +62,8 @@ import ocp_chained as oc
 from ocp_chained.optimal import Collocation
 from ocp_chained.presets import resolve_settings
 p = oc.load_problem("chained_steering"); s = resolve_settings(p, "default", N=200)
-Collocation(p, resolve_settings(p, "default", N=20)).solve()
+w = oc.load_problem("chained_steering")  # warm-up on another problem object (see above)
+Collocation(w, resolve_settings(w, "default", N=20)).solve()
 t = time.perf_counter(); sol = Collocation(p, s).solve(); dt = time.perf_counter() - t
 print(json.dumps({"seconds": dt, "cost": sol.cost, "iterations": sol.iterations}))
 """,

@@ -13,7 +13,7 @@ from ocp_chained.laws import make_problem_law
 from ocp_chained.ltv import LTVSystem, nominal_system
 from ocp_chained.optimal import indirect_check, solve_optimal
 from ocp_chained.parallel import forked
-from ocp_chained.report import ucc_for_report
+from ocp_chained.gramians import ucc_for_report
 from ocp_chained.report.figures import build_figures, riccati_eigenvalues
 from ocp_chained.riccati import solve_dre, solve_riccati
 
@@ -160,3 +160,52 @@ def test_terminal_weight_is_solved_once_per_problem(monkeypatch):
     S1, S2 = ric.terminal_weight(p), ric.terminal_weight(p)
     assert len(calls) == 1 and S1 is S2
     np.testing.assert_allclose(S1, real(p).P(p.tf), rtol=1e-12)
+
+
+def test_mesh_independent_parts_are_built_once_per_problem():
+    from ocp_chained.optimal import Collocation
+    from ocp_chained.presets import resolve_settings
+    p, fresh_problem = oc.load_problem("car_tracking"), oc.load_problem("car_tracking")
+    a = Collocation(p, resolve_settings(p, "default", N=40))
+    b = Collocation(p, resolve_settings(p, "default", N=80))
+    fresh = Collocation(fresh_problem, resolve_settings(fresh_problem, "default", N=80))
+    assert a._interval_function() is b._interval_function()
+    assert fresh._interval_function() is not b._interval_function()
+    assert p.with_initial({"boundary.x0": [-1.5, -1.0, 3.0, 0.0]}).__dict__["_collocation_parts"] is \
+        p.__dict__["_collocation_parts"]  # a copy with another x0 shares them (x0 is an NLP parameter)
+    sb, sf = b.solve(), fresh.solve()
+    np.testing.assert_array_equal(sb.x, sf.x)
+    assert sb.cost == sf.cost and sb.iterations == sf.iterations
+
+
+def test_power_form_equals_the_hermite_form():
+    """HermiteDense's power coefficients against the Hermite form, inside and beyond the grid."""
+    from ocp_chained.dense import COEFFICIENT_BYTES, _hermite5
+    rng = np.random.default_rng(3)
+    x = np.sort(rng.uniform(0.0, 5.0, 40))
+    y, dy, ddy = rng.normal(size=(3, 40, 7))
+    dense = HermiteDense(x, y, dy, ddy)
+    t = np.concatenate([rng.uniform(-0.5, 5.5, 500), x])
+    i = np.clip(np.searchsorted(x, t, side="right") - 1, 0, x.size - 2)
+    h = (x[i + 1] - x[i])[:, None]
+    s = (t - x[i])[:, None] / h
+    hermite = _hermite5(s, h, y[i], dy[i], ddy[i], y[i + 1], dy[i + 1], ddy[i + 1]).T
+    assert dense._coefficients is None and 6 * y.nbytes <= COEFFICIENT_BYTES
+    np.testing.assert_allclose(dense(t), hermite, rtol=0, atol=1e-12 * np.abs(hermite).max())
+    np.testing.assert_allclose(dense(x), y.T, rtol=0, atol=1e-13)  # it interpolates
+    np.testing.assert_array_equal(dense.part(slice(2, 4))(t), dense(t)[2:4])
+
+
+def test_riccati_and_ucc_load_neither_scipy_integrate_nor_matplotlib():
+    """The report's Riccati solve and UCC worker (issue 16): SciPy's integrators only where
+    CVODES fails, matplotlib only for figures."""
+    import subprocess
+    import sys
+    code = ("import sys, ocp_chained as oc\n"
+            "from ocp_chained.riccati import solve_riccati\n"
+            "from ocp_chained.gramians import ucc_for_report\n"
+            "p = oc.load_problem('car_tracking'); solve_riccati(p); ucc_for_report(p)\n"
+            "print(sorted(m for m in ('scipy.integrate', 'matplotlib') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"

@@ -272,7 +272,7 @@ class Collocation:
         self._solver_warm = None
         self._lam_T = self._terminal_costate()
         self._pmp = PMPCheck(problem, N, d)
-        self._estimator = MeshErrorEstimator(problem, sc)
+        self._estimator = self.problem_part("mesh_error", lambda: MeshErrorEstimator(problem, sc))
         self._layout = self._layout_key()
         self.build_time = time.perf_counter() - start
 
@@ -291,8 +291,24 @@ class Collocation:
         self.t_collocation = self._tc.ravel()
 
     # -- NLP -------------------------------------------------------------------------------
+    def problem_part(self, name, build):
+        """``build()`` for this problem and scheme, made once and kept on the problem: the
+        SX Functions of one interval (its constraints, cost and their derivatives, the mesh
+        error estimate) do not depend on the mesh, so the NLPs of other meshes of the same
+        problem (refinement rounds, the certificate's coarser levels, a sweep's points)
+        reuse them. (A problem is not changed after loading; copies made by
+        :meth:`~ocp_chained.Problem.with_initial` share its model and these parts.)"""
+        parts = self.problem.__dict__.setdefault("_collocation_parts", {})
+        key = (name, self.scheme.name, self.scheme.degree)
+        if key not in parts:
+            parts[key] = build()
+        return parts[key]
+
     def _interval_function(self):
         """SX Function of one interval: (xs, w, t_k, h_k, xd) -> (defects [+ continuity], cost, path)."""
+        return self.problem_part("interval", self._make_interval_function)
+
+    def _make_interval_function(self):
         p, sc = self.problem, self.scheme
         d, nx, nu, nxd = sc.degree, p.nx, p.nu, p.nxd
         xs = ca.SX.sym("xs", nx)

@@ -63,6 +63,38 @@ def _nonzeros(M):
     return ca.vertcat(*M.nonzeros()) if M.nnz() else ca.SX(0, 1), rows, cols
 
 
+def _local_parts(coll):
+    """The mesh-independent part: SX derivatives of one interval and of the terminal part,
+    with the (row, col) of their nonzeros in local numbering."""
+    p, nw, ng, npi, nh = coll.problem, coll._nw, coll._ng, coll._npath * coll.scheme.degree, coll._nh
+    fixed = np.flatnonzero(coll._fixed)
+    free, nx, d = p.free_time, p.nx, coll.scheme.degree
+    F = coll._interval_function()
+    xs, w, tf = ca.SX.sym("xs", nx), ca.SX.sym("w", nw), ca.SX.sym("tf")
+    sk, dsk, xd = ca.SX.sym("s"), ca.SX.sym("ds"), ca.SX.sym("xd", p.nxd * d)
+    span = tf - p.t0
+    g, q, path = F(xs, w, p.t0 + span * sk, span * dsk, xd)
+    z = ca.vertcat(xs, w, tf) if free else ca.vertcat(xs, w)
+    lam, mu, sigma = ca.SX.sym("lam", ng), ca.SX.sym("mu", npi), ca.SX.sym("sigma")
+    jac_nz, jr, jc = _nonzeros(ca.jacobian(ca.vertcat(g, path), z))
+    grad_nz, gr, _ = _nonzeros(ca.gradient(q, z))
+    hess_nz, hr, hc = _nonzeros(ca.triu(ca.hessian(sigma * q + ca.dot(lam, g) + ca.dot(mu, path), z)[0]))
+    args = [xs, w, tf, sk, dsk, xd]
+    xT, nu = ca.SX.sym("xT", nx), ca.SX.sym("nu", nh)
+    phi = coll._terminal_cost(tf, xT)
+    phi = ca.SX(phi) if not isinstance(phi, ca.SX) else phi
+    hT = p.terminal_constraints(tf, xT) if nh else ca.SX(0, 1)
+    zT = ca.vertcat(xT, tf) if free else xT
+    tjac_nz, tjr, tjc = _nonzeros(ca.jacobian(ca.vertcat(xT[fixed.tolist()] if fixed.size else ca.SX(0, 1), hT), zT))
+    tgrad_nz, tgr, _ = _nonzeros(ca.gradient(phi, zT))
+    thess_nz, thr, thc = _nonzeros(ca.triu(ca.hessian(sigma * phi + ca.dot(nu, hT), zT)[0]))
+    return {"first": ca.Function("interval_first_derivatives", args, [jac_nz, grad_nz]),
+            "second": ca.Function("interval_hessian", args + [sigma, lam, mu], [hess_nz]),
+            "terminal_first": ca.Function("terminal_first_derivatives", [xT, tf], [tjac_nz, tgrad_nz]),
+            "terminal_second": ca.Function("terminal_hessian", [xT, tf, sigma, nu], [thess_nz]),
+            "jac": (jr, jc), "grad": gr, "hess": (hr, hc), "tjac": (tjr, tjc), "tgrad": tgr, "thess": (thr, thc)}
+
+
 def assembled_derivatives(coll, graph):
     """``{"grad_f", "jac_g", "hess_lag"}`` Functions of the NLP of ``coll``.
 
@@ -75,30 +107,17 @@ def assembled_derivatives(coll, graph):
         ``tf``, ``XT``) from :meth:`Collocation._build_nlp`.
     """
     p, N, nw = coll.problem, coll.N, coll._nw
-    nx, d = p.nx, coll.scheme.degree
     free = p.free_time
-    F = coll._interval_function()
     end = np.array(coll._end_rows(), int)
     fixed = np.flatnonzero(coll._fixed)
-    ng, npi, nh, nfix = coll._ng, coll._npath * d, coll._nh, fixed.size
+    ng, npi, nh, nfix = coll._ng, coll._npath * coll.scheme.degree, coll._nh, fixed.size
     nV = nw * N + (1 if free else 0)
     nG = ng * N + nfix + nh + npi * N
     path0 = ng * N + nfix + nh
     itf = nV - 1
-
-    # -- one interval, in SX -----------------------------------------------------------
-    xs, w, tf = ca.SX.sym("xs", nx), ca.SX.sym("w", nw), ca.SX.sym("tf")
-    sk, dsk, xd = ca.SX.sym("s"), ca.SX.sym("ds"), ca.SX.sym("xd", p.nxd * d)
-    span = tf - p.t0
-    g, q, path = F(xs, w, p.t0 + span * sk, span * dsk, xd)
-    z = ca.vertcat(xs, w, tf) if free else ca.vertcat(xs, w)
-    lam, mu, sigma = ca.SX.sym("lam", ng), ca.SX.sym("mu", npi), ca.SX.sym("sigma")
-    jac_nz, jr, jc = _nonzeros(ca.jacobian(ca.vertcat(g, path), z))
-    grad_nz, gr, _ = _nonzeros(ca.gradient(q, z))
-    hess_nz, hr, hc = _nonzeros(ca.triu(ca.hessian(sigma * q + ca.dot(lam, g) + ca.dot(mu, path), z)[0]))
-    args = [xs, w, tf, sk, dsk, xd]
-    first = ca.Function("interval_first_derivatives", args, [jac_nz, grad_nz])
-    second = ca.Function("interval_hessian", args + [sigma, lam, mu], [hess_nz])
+    local = coll.problem_part("derivatives", lambda: _local_parts(coll))
+    (jr, jc), gr, (hr, hc) = local["jac"], local["grad"], local["hess"]
+    (tjr, tjc), tgr, (thr, thc) = local["tjac"], local["tgrad"], local["thess"]
 
     # local variable -> global column, per interval (-1: the parameter x0 of interval 0)
     k = np.arange(N)[:, None]
@@ -106,19 +125,6 @@ def assembled_derivatives(coll, graph):
     cols = np.hstack([cols_xs, k * nw + np.arange(nw)[None, :]] + ([np.full((N, 1), itf)] if free else []))
     rows = np.where(np.arange(ng + npi)[None, :] < ng, k * ng + np.arange(ng + npi)[None, :],
                     path0 + k * npi + np.arange(ng + npi)[None, :] - ng)
-
-    # -- the terminal part, in SX ------------------------------------------------------
-    xT = ca.SX.sym("xT", nx)
-    nu = ca.SX.sym("nu", nh)
-    phi = coll._terminal_cost(tf, xT)
-    phi = ca.SX(phi) if not isinstance(phi, ca.SX) else phi
-    hT = p.terminal_constraints(tf, xT) if nh else ca.SX(0, 1)
-    zT = ca.vertcat(xT, tf) if free else xT
-    tjac_nz, tjr, tjc = _nonzeros(ca.jacobian(ca.vertcat(xT[fixed.tolist()] if nfix else ca.SX(0, 1), hT), zT))
-    tgrad_nz, tgr, _ = _nonzeros(ca.gradient(phi, zT))
-    thess_nz, thr, thc = _nonzeros(ca.triu(ca.hessian(sigma * phi + ca.dot(nu, hT), zT)[0]))
-    terminal_first = ca.Function("terminal_first_derivatives", [xT, tf], [tjac_nz, tgrad_nz])
-    terminal_second = ca.Function("terminal_hessian", [xT, tf, sigma, nu], [thess_nz])
     colT = np.concatenate([(N - 1) * nw + end] + ([np.array([itf])] if free else []))
     rowT = ng * N + np.arange(nfix + nh)
 
@@ -131,10 +137,10 @@ def assembled_derivatives(coll, graph):
     TF = graph["tf"] if free else p.tf
     s = coll._s
     at = [graph["XS"], graph["W"], TF, ca.DM(s[:-1]).T, ca.DM(np.diff(s)).T, graph["XD"]]
-    J_all, G_all = first.map(N)(*at)
-    H_all = second.map(N)(*at, sigma_in, LAM, MU)
-    tJ, tG = terminal_first(graph["XT"], TF)
-    tH = terminal_second(graph["XT"], TF, sigma_in, NU)
+    J_all, G_all = local["first"].map(N)(*at)
+    H_all = local["second"].map(N)(*at, sigma_in, LAM, MU)
+    tJ, tG = local["terminal_first"](graph["XT"], TF)
+    tH = local["terminal_second"](graph["XT"], TF, sigma_in, NU)
 
     def scatter(nrow, ncol, local_rc, terminal_rc, values, upper=False, dense=False):
         """One sparse matrix from the intervals' nonzeros (``(N, nloc)`` rows and columns),
