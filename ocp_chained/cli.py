@@ -16,13 +16,20 @@ import warnings
 import time
 import tomllib
 
-from . import __version__
-from .io import ResultFolder, write_solution
-from .laws import check_problem_laws, law_names, law_parameters
-from .presets import load_preset, resolve_settings
-from .problem import load_problem
-from .plugins import allowing_modules
-from .resources import builtin_names, builtin_path
+# The command line runs its work in worker processes of its own (the optimum, the UCC report
+# and the figures of a report; a sweep's pool), one per core: BLAS threads inside each
+# (OpenBLAS, under MUMPS) would only compete with them for the same cores (measured: report
+# car_tracking 2.23 -> 2.04 s wall, 17 % less CPU). Set before NumPy and CasADi load their
+# BLAS; a value the user set is kept. (The Python API leaves the process's threads alone.)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from . import __version__  # noqa: E402 - after the thread setting above
+from .io import ResultFolder, write_solution  # noqa: E402
+from .laws import check_problem_laws, law_names, law_parameters  # noqa: E402
+from .presets import load_preset, resolve_settings  # noqa: E402
+from .problem import load_problem  # noqa: E402
+from .plugins import allowing_modules  # noqa: E402
+from .resources import builtin_names, builtin_path  # noqa: E402
 
 # The solver, the comparison and the report (SciPy, matplotlib) are imported by the commands
 # that use them, so that `list`, `show`, `--help` and bad input start fast.
@@ -302,9 +309,9 @@ def cmd_sweep(args):
                        scheduler=args.scheduler, combine="zip" if args.zip else "product", out=args.out,
                        resume=args.resume, keep_trajectories=args.keep_trajectories, solver=args.solver,
                        checks=args.checks, chunk_size=args.chunk_size, progress=None if args.quiet else "auto")
-    except BrokenProcessPool:  # a worker was killed (e.g. out of memory): nothing finished is lost
-        print(f"ocp-chained: sweep: a worker process died; the finished chunks are kept in {args.out}: "
-              "run the same command with --resume to complete it", file=sys.stderr)
+    except BrokenProcessPool as exc:  # workers kept dying (e.g. out of memory): nothing finished is lost
+        print(f"ocp-chained: sweep: {exc or 'a worker process died'}; the finished chunks are kept in "
+              f"{args.out}: run the same command with --resume to complete it", file=sys.stderr)
         return EXIT_WORKER_DIED
     print("\n".join(result.summary_lines()))
     return sweep_page(args.out, quiet=args.quiet) if args.report else EXIT_OK

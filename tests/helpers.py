@@ -12,3 +12,17 @@ def record(record_property, name, value):
 def dm(x):
     """A CasADi value as a flat float array."""
     return np.asarray(ca.DM(x).full(), dtype=float).ravel()
+
+
+def chunk_or_die(task):
+    """A sweep task function for the executor tests: the chunk number, except that the
+    worker process ends abruptly on chunk ``task["die_on"]`` (once if ``task["marker"]``
+    names a file that does not exist yet, which it then creates; else every time)."""
+    import os
+    if task["chunk"] == task.get("die_on"):
+        marker = task.get("marker")
+        if marker is None or not os.path.exists(marker):
+            if marker is not None:
+                open(marker, "w").close()
+            os._exit(1)
+    return task["chunk"]

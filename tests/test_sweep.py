@@ -272,13 +272,14 @@ def test_sigkill_then_resume_gives_the_same_rows(tmp_path):
     assert Sweep.read(whole).meta["complete"]
 
 
-def test_a_dead_local_worker_is_one_line_and_resume_completes(tmp_path):
+def test_a_dead_local_worker_is_replaced_and_the_rows_are_complete(tmp_path):
+    """A worker killed mid-sweep: its chunks run again on a new pool; rows as uninterrupted."""
     psutil = pytest.importorskip("psutil")  # (installed with distributed, in the test extra)
-    folder = tmp_path / "sweep"
+    folder, whole = tmp_path / "sweep", tmp_path / "whole"
     args = [a if a != "1" else "2" for a in SWEEP_ARGS]  # two workers, 48 points
     args[args.index("boundary.x0[0]=linspace(-3,-1,6)")] = "boundary.x0[0]=linspace(-3,-1,12)"
     proc = subprocess.Popen([sys.executable, "-m", "ocp_chained.cli", "sweep", *args, "--out", str(folder)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while len(list((folder / ".sweep-parts").glob("part-*.npz"))) < 2 and time.time() < deadline:
         time.sleep(0.05)
@@ -290,12 +291,32 @@ def test_a_dead_local_worker_is_one_line_and_resume_completes(tmp_path):
     workers = [c.pid for c in psutil.Process(proc.pid).children(recursive=True) if is_worker(c)]
     assert workers, "no worker process found"
     os.kill(workers[0], signal.SIGKILL)
-    _, err = proc.communicate(timeout=120)
-    if proc.returncode == 0:  # the killed worker had already finished its last chunk
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0 and "Traceback" not in err, err
+    meta = Sweep.read(folder).meta
+    if meta["worker_restarts"] == 0:  # the killed worker had already finished its last chunk
         pytest.skip("the sweep finished before the worker died")
-    lines = err.strip().splitlines()
-    assert proc.returncode == 4 and lines[-1].startswith("ocp-chained: sweep: a worker process died")
-    assert "Traceback" not in err
-    r = _cli([*args, "--out", str(folder), "--resume", "--quiet"])
-    assert r.returncode == 0, r.stderr
-    assert len(_rows(folder)) == 48
+    assert meta["worker_restarts"] == 1 and "a worker process died 1 time(s)" in out
+    assert _cli([*args, "--out", str(whole), "--quiet"]).returncode == 0
+    assert _rows(folder) == _rows(whole)
+
+
+def test_local_executor_runs_a_dead_workers_chunks_again_and_gives_up_on_a_chunk_that_kills(tmp_path):
+    from concurrent.futures.process import BrokenProcessPool
+
+    from helpers import chunk_or_die
+    from ocp_chained.sweep.executors import LocalExecutor
+    tasks = [{"chunk": k, "die_on": 3, "marker": str(tmp_path / "died")} for k in range(10)]
+    run = LocalExecutor(2)
+    try:
+        assert sorted(run.run(chunk_or_die, tasks)) == list(range(10))  # each once
+        assert run.restarts == 1
+    finally:
+        run.close()
+    run = LocalExecutor(2, max_restarts=1)
+    try:
+        with pytest.raises(BrokenProcessPool, match="died 2 times"):
+            list(run.run(chunk_or_die, [{"chunk": k, "die_on": 3} for k in range(10)]))
+        assert run.restarts == 1
+    finally:
+        run.close()

@@ -195,7 +195,8 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
                     bar.update(len(result["rows"]))
         finally:
             bar.close()
-        meta.update(points_done=n, complete=True, elapsed_s=time.perf_counter() - start)
+        meta.update(points_done=n, complete=True, elapsed_s=time.perf_counter() - start,
+                    worker_restarts=getattr(run, "restarts", None))
         folder.finish(columns, meta)
     except BaseException:
         folder.close()
@@ -337,6 +338,9 @@ class Sweep:
             if gap.size:
                 text += f"; gap median {100 * np.median(gap):+.3f}%, max {100 * gap.max():+.3f}%"
             lines.append(text)
+        if m.get("worker_restarts"):
+            lines.append(f"  a worker process died {m['worker_restarts']} time(s): the chunks it had were run "
+                         "again on a new pool (each row once)")
         lines.append("  wrote " + ", ".join(str(self.path / f) for f in (SWEEP_CSV, SWEEP_NPZ, SWEEP_JSON)))
         return lines
 

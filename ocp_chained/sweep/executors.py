@@ -7,7 +7,11 @@ not grow with the sweep.
 
 - :class:`LocalExecutor`: :class:`concurrent.futures.ProcessPoolExecutor` with the
   ``spawn`` start method (no forked CasADi/Ipopt state), ``workers`` processes (default
-  :func:`os.cpu_count`).
+  :func:`os.cpu_count`). A worker that dies (killed, out of memory) breaks the pool: a new
+  pool is started and the chunks that were in hand are run again (results already
+  returned are kept), at most :data:`MAX_RESTARTS` times a sweep; beyond that the sweep
+  stops with :class:`~concurrent.futures.process.BrokenProcessPool` (``--resume`` then
+  completes it).
 - :class:`DaskExecutor`: ``distributed.Client(address)`` (the connection must succeed
   within ``timeout`` seconds, else ``ValueError`` naming the address), or without an
   address a ``LocalCluster`` of ``workers`` single-threaded worker processes. A worker that
@@ -20,10 +24,14 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["LocalExecutor", "DaskExecutor", "make_executor", "CONNECT_TIMEOUT"]
+__all__ = ["LocalExecutor", "DaskExecutor", "make_executor", "CONNECT_TIMEOUT", "MAX_RESTARTS"]
 
 CONNECT_TIMEOUT = 5.0
 """Seconds to wait for a Dask scheduler before giving up (exit 2)."""
+
+MAX_RESTARTS = 3
+"""New local pools a sweep may start after a worker died (a chunk that kills every worker
+it meets is not run forever)."""
 
 
 def _window(workers):
@@ -31,34 +39,70 @@ def _window(workers):
 
 
 class LocalExecutor:
-    """A pool of ``workers`` spawned processes (module docstring)."""
+    """A pool of ``workers`` spawned processes (module docstring).
+
+    Attributes
+    ----------
+    restarts : int
+        New pools started after a worker died.
+    """
 
     name = "local"
 
-    def __init__(self, workers=None):
+    def __init__(self, workers=None, max_restarts=MAX_RESTARTS):
+        self.workers = int(workers or os.cpu_count() or 1)
+        self.max_restarts = int(max_restarts)
+        self.restarts = 0
+        self._pool = self._start()
+
+    def _start(self):
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
-        self.workers = int(workers or os.cpu_count() or 1)
+
         from .runner import prime, watch_parent
-        self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                         initializer=watch_parent, initargs=(os.getpid(),))
+        pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=watch_parent, initargs=(os.getpid(),))
         for _ in range(self.workers):  # start the workers now: they import while the parent validates
-            self._pool.submit(prime)
+            pool.submit(prime)
+        return pool
 
     def run(self, fn, tasks):
-        """``fn(task)`` for every task, results in completion order."""
+        """``fn(task)`` for every task, results in completion order (each task's once, also
+        when a worker died and its chunks were run again)."""
+        from collections import deque
         from concurrent.futures import FIRST_COMPLETED, wait
-        tasks, pending = iter(tasks), set()
+        from concurrent.futures.process import BrokenProcessPool
+        tasks, again, pending = iter(tasks), deque(), {}
         while True:
-            for task in tasks:
-                pending.add(self._pool.submit(fn, task))
-                if len(pending) >= _window(self.workers):
+            while len(pending) < _window(self.workers):
+                task = again.popleft() if again else next(tasks, None)
+                if task is None:
                     break
+                pending[self._pool.submit(fn, task)] = task
             if not pending:
                 return
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            broken = False
             for future in done:
-                yield future.result()
+                task = pending.pop(future)
+                if isinstance(future.exception(), BrokenProcessPool):
+                    broken = True
+                    again.append(task)
+                else:
+                    yield future.result()
+            if broken:  # every chunk in hand fails with the pool: run those again on a new one
+                for future, task in pending.items():
+                    if future.done() and not isinstance(future.exception(), BrokenProcessPool):
+                        yield future.result()
+                    else:
+                        again.append(task)
+                pending.clear()
+                self._pool.shutdown(wait=True, cancel_futures=True)
+                if self.restarts >= self.max_restarts:
+                    raise BrokenProcessPool(f"a worker process died {self.restarts + 1} times")
+                self.restarts += 1
+                again = deque(sorted(again, key=lambda t: t.get("chunk", 0)))
+                self._pool = self._start()
 
     def close(self):
         self._pool.shutdown(wait=True, cancel_futures=True)
