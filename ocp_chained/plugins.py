@@ -124,6 +124,12 @@ def allowing_modules(allowed=True):
         _allow_modules.reset(token)
 
 
+def modules_allowed():
+    """Whether user modules are allowed here (inside :func:`allowing_modules`): what a sweep
+    hands to its worker processes, which build the problem again."""
+    return _allow_modules.get()
+
+
 def is_module_kind(text):
     """Whether ``text`` has the form ``package.module:factory`` of a user module."""
     return isinstance(text, str) and _MODULE_KIND.match(text) is not None

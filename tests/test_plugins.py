@@ -119,3 +119,18 @@ def test_broken_plugins_warn_and_the_rest_works(tmp_path):
     run = _run(["show", "car_tracking"], site)  # the model registry loads its plugins here
     assert run.returncode == 0 and "plugin 'not_callable'" in run.stderr and "not callable" in run.stderr
     assert json.loads(run.stdout)["model"]["kind"] == "chained"
+
+
+def test_sweep_of_a_module_model_reaches_the_workers(plugin_dir, tmp_path):
+    """--allow-module holds in the sweep's worker processes too (they build the problem again)."""
+    problem = str(EXAMPLE / "pendulum_module.toml")
+    args = ["sweep", problem, "--over", "boundary.x0[0]=linspace(0.8,1.0,2)", "--laws", "computed_torque",
+            "--workers", "1", "--quiet"]
+    assert _run([*args, "--out", str(tmp_path / "refused")], plugin_dir).returncode == 2
+    run = _run([*args, "--allow-module", "--out", str(tmp_path / "s")], plugin_dir)
+    assert run.returncode == 0, run.stderr
+    rows = (tmp_path / "s" / "sweep.csv").read_text().splitlines()
+    header, values = rows[0].split(","), [r.split(",") for r in rows[1:]]
+    assert len(values) == 2
+    for col in ("optimal.status", "computed_torque.status"):
+        assert [v[header.index(col)] for v in values] == (["optimal"] * 2 if col.startswith("optimal") else ["ok"] * 2)

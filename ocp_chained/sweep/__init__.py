@@ -125,6 +125,7 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
     from ..laws import applicable_laws, check_problem_laws, law_factory
     from ..presets import load_preset
     from ..problem import Problem, load_problem
+    from ..plugins import modules_allowed
     from .executors import make_executor
     from .progress import Progress, check_mode
 
@@ -183,7 +184,8 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
         bar = Progress(n, finished, progress)
         spec = {"data": problem.source_data, "name": problem.name, "source": problem.source}
         settings = {"problem": spec, "laws": names, "optimum": bool(optimum), "solver": meta["solver"],
-                    "checks": bool(checks), "n_points": LAW_POINTS, "keep_trajectories": bool(keep_trajectories)}
+                    "checks": bool(checks), "n_points": LAW_POINTS, "keep_trajectories": bool(keep_trajectories),
+                    "allow_modules": modules_allowed()}  # a model named by module path: the workers too
         tasks = (_task(settings, grid, k, size, x0s, problem) for k in chunks)
         computed = 0
         try:

@@ -159,6 +159,7 @@ class _Group:
 
 
 def _group(task, point):
+    from ..plugins import allowing_modules
     from ..problem import Problem, apply_overrides
     key = group_key(task["problem"]["data"], point["structural"],
                     [task["solver"], task["laws"], task["checks"]])
@@ -167,7 +168,9 @@ def _group(task, point):
         return _GROUPS[key]
     spec = task["problem"]
     data = apply_overrides(spec["data"], {**point["structural"], **point["initial"]})
-    group = _Group(Problem(data, name=spec["name"], source=spec["source"]), task)
+    with allowing_modules(task.get("allow_modules", False)):  # as the parent allowed it
+        problem = Problem(data, name=spec["name"], source=spec["source"])
+    group = _Group(problem, task)
     _GROUPS[key] = group
     while len(_GROUPS) > MAX_GROUPS:
         _GROUPS.popitem(last=False)
@@ -209,7 +212,8 @@ def run_chunk(task):
         Built by :func:`ocp_chained.sweep.sweep._task`: ``chunk`` (index), ``points``
         (each with ``point``, ``structural`` and ``initial`` overrides, validated ``x0``),
         ``problem`` (``data``, ``name``, ``source``), ``laws``, ``optimum``, ``solver``,
-        ``checks``, ``n_points``, ``keep_trajectories``.
+        ``checks``, ``n_points``, ``keep_trajectories``, ``allow_modules`` (whether the
+        problem may name a user module: as the parent process allowed it).
 
     Returns
     -------
