@@ -261,7 +261,10 @@ class Collocation:
         self._npath = 0 if p.path is None else p.path.size1_out(0)
         self._nw = nx * d + nu * d + (0 if sc.end_is_point else nx)
         self._ng = nx * d + (0 if sc.end_is_point else nx)
-        self._opts = {**s.ipopt_options(verbose), "expand": bool(expand), "error_on_fail": False}
+        # calc_lam_p off: the parameters' multipliers are not used (the costates come from the
+        # constraints' multipliers), and CasADi then builds no Lagrangian gradient in p (1 ms a build)
+        self._opts = {**s.ipopt_options(verbose), "expand": bool(expand), "error_on_fail": False,
+                      "calc_lam_p": False}
         self._nlp = self._build_nlp()
         if derivatives not in ("assembled", "casadi"):
             raise ValueError(f"derivatives: expected 'assembled' or 'casadi', got {derivatives!r}")
