@@ -312,12 +312,12 @@ def ucc_report(source, window, *, t=None, num=401, nominal="auto", **options):
     return _report(source, window, "controllability", t, num, nominal, options)
 
 
-
 def ucc_for_report(problem):
     """The UCC report a comparison page shows: :func:`ucc_report` of ``problem`` with the
     window 20 or a third of the horizon, whichever is shorter, on 201 window starts."""
     window = min(20.0, (problem.tf - problem.t0) / 3)
     return ucc_report(problem, window=window, num=201)
+
 
 def uco_report(source, window, *, t=None, num=401, nominal="auto", **options):
     """Uniform complete observability report (Def. 4, eq. 16); as :func:`ucc_report`."""

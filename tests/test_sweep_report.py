@@ -222,13 +222,24 @@ def test_zip_grid_gives_scatter_and_law_only_gives_costs(tmp_path):
     assert "--set model.params.n=4 " in reproduce_command(read_sweep(folder), 0, "sfso")
 
 
-def test_three_keys_histograms_only(tmp_path):
+def test_three_keys_pair_projections(tmp_path):
     over = [dict(X0, values=X0["values"][:3]), dict(X2, values=X2["values"][:3]),
             {"key": "horizon.tf", "spec": "[5, 6]", "values": [5.0, 6.0]}]
-    folder = write_sweep(tmp_path / "s", over, LAWS, law_row(LAWS, lambda v, law: 0.03 * v[2]))
+    folder = write_sweep(tmp_path / "s", over, LAWS, law_row(LAWS, lambda v, law: 0.03 * v[2], mixed_status))
     page = sweep_report(folder, tmp_path / "r").read_text()
-    assert check_self_contained(page) == 1
-    assert "With 3 swept keys no map is drawn" in page
+    assert check_self_contained(page) == len(LAWS) + 1  # a projection figure per law, the histogram
+    assert all(f"{law}: gap to the optimum over pairs of the 3 keys" in page for law in LAWS)
+    assert "(3 pairs)" in page
+    for law in LAWS:
+        assert (tmp_path / "r" / f"figure{LAWS.index(law) + 1:02d}_sweep_pairs_{law}.png").stat().st_size > 5000
+
+
+def test_many_keys_show_the_first_pairs(tmp_path):
+    keys = ["boundary.x0[0]", "boundary.x0[1]", "boundary.x0[2]", "boundary.x0[3]", "horizon.tf"]
+    over = [{"key": k, "spec": "[1, 2]", "values": [1.0, 2.0]} for k in keys]
+    folder = write_sweep(tmp_path / "s", over, ["sfso"], law_row(["sfso"], lambda v, law: 0.01 * sum(v)))
+    page = sweep_report(folder, tmp_path / "r").read_text()
+    assert check_self_contained(page) == 2 and "(6 pairs, the first 6 of 10)" in page
 
 
 def test_unfinished_sweep_and_bad_folders(tmp_path):
@@ -298,3 +309,11 @@ def test_end_to_end_on_a_real_sweep(tmp_path):
     comp = json.loads((tmp_path / "compare" / "comparison.json").read_text())
     assert comp["laws"]["sfso"]["cost"] == pytest.approx(data.laws["sfso"].numbers["cost"][i], rel=1e-9, abs=0)
     assert comp["optimal"]["cost"] == pytest.approx(data.opt_cost[i], rel=1e-9, abs=0)
+
+
+def test_log_tick_labels_name_only_their_own_values():
+    """Minor ticks of a log axis are labelled at 2 and 5 times a power of ten, and only there
+    (0.16 is not "2×10⁻¹")."""
+    from ocp_chained.report.sweep_figures import _minor_label
+    assert [_minor_label(v, 0) for v in (0.16, 0.2, 0.5, 2e-3, 3e-3, 5e4, 0.15, 0.0)] == \
+        ["", "2×10⁻¹", "5×10⁻¹", "2×10⁻³", "", "5×10⁴", "", ""]

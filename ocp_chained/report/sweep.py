@@ -12,7 +12,8 @@ What is shown depends on the swept keys: one key, the gap (the cost, without the
 optimum) of every law against the key and J* against the key; two keys on a product grid,
 a heat map per law with the points of every other status marked and the region within 5 %
 of the optimum outlined; two keys on scattered points (zip or random), a scatter per law;
-three keys or more, no map (the histograms and the tables only). Always: the histogram of
+three keys or more, per law the points projected onto each pair of keys, the worst value
+over the other keys on top (at most ``MAX_PAIRS`` pairs). Always: the histogram of
 the gap per law, and the worst points of each law with the ``ocp-chained compare`` command
 that reproduces each.
 """
@@ -34,8 +35,8 @@ from ..io import ResultFolder
 from ..references import cited, format_reference
 from .figures import Figure
 from .html import CSS, _fmt, _table, figures_section
-from .sweep_figures import (MAX_DRAWN, WITHIN, heat_map_figure, histogram_figure, line_figure,
-                            optimum_figure, scatter_figure)
+from .sweep_figures import (MAX_DRAWN, MAX_PAIRS, WITHIN, heat_map_figure, histogram_figure, line_figure,
+                            optimum_figure, pairs_figure, scatter_figure)
 
 __all__ = ["SweepData", "read_sweep", "reproduce_command", "sweep_report"]
 
@@ -599,11 +600,21 @@ def sweep_figures(data):
                 png = scatter_figure(data, law, measure)
             figs.append(Figure(f"sweep_map_{_file_stem(law)}", f"{law}: {data.measure_title.lower()} over "
                                f"({a}, {b})", caption, "", png))
+    else:
+        shown = min(math.comb(len(data.axes), 2), MAX_PAIRS)
+        for law in data.laws:
+            figs.append(Figure(f"sweep_pairs_{_file_stem(law)}", f"{law}: {data.measure_title.lower()} "
+                               f"over pairs of the {len(data.axes)} keys",
+                               f"Every point projected onto each pair of swept keys ({shown} pair"
+                               f"{'s' if shown > 1 else ''}"
+                               + (f", the first {MAX_PAIRS} of {math.comb(len(data.axes), 2)}"
+                                  if shown < math.comb(len(data.axes), 2) else "")
+                               + f"), coloured by the {what} of {law}; the largest value is drawn on top, "
+                               "so each spot shows the worst over the other keys. Points with another "
+                               "status than ok are marked by status.", "", pairs_figure(data, law, measure)))
     figs.append(Figure("sweep_histogram", f"Distribution of the {what}",
                        f"Histogram of the {what} of each law over its ok points (log bins when all are "
-                       "positive)" + ("; dashed: gap = 5 %." if data.optimum else ".")
-                       + (f" With {len(data.axes)} swept keys no map is drawn: the histograms and the "
-                          "tables are the summary." if len(data.axes) > 2 else ""), "",
+                       "positive)" + ("; dashed: gap = 5 %." if data.optimum else "."), "",
                        histogram_figure(data, measure)))
     return figs
 

@@ -9,6 +9,8 @@ drawn per figure (evenly spaced in point order); histograms and tables use every
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from matplotlib import patheffects
 from matplotlib.colors import LogNorm, Normalize
@@ -93,8 +95,30 @@ def _log_scale(ax, which):
 
 
 def _minor_label(value, _):
-    mantissa, exponent = f"{value:.0e}".split("e")
-    return f"{mantissa}×{_power_label(10.0 ** int(exponent))}" if mantissa in ("2", "5") else ""
+    """``2×10⁻³`` or ``5×10⁻³`` at those minor ticks, nothing at the others."""
+    if not value > 0:
+        return ""
+    exponent = math.floor(math.log10(value) + 1e-9)
+    mantissa = value / 10.0 ** exponent
+    for m in (2, 5):
+        if abs(mantissa - m) < 1e-6 * m:
+            return f"{m}×{_power_label(10.0 ** exponent)}"
+    return ""
+
+
+def _short_label(value, _):
+    return f"{value:.3g}"
+
+
+def _colorbar(fig, mappable, ax, data):
+    """The measure's colour bar; on a log scale labelled as the log axes are (plain text)."""
+    bar = fig.colorbar(mappable, ax=ax, label=data.measure_label)
+    norm = mappable.norm
+    if isinstance(norm, LogNorm):
+        narrow = norm.vmax < 10 * norm.vmin  # within a decade: few powers of ten, label every tick
+        bar.ax.yaxis.set_major_formatter(FuncFormatter(_short_label if narrow else _power_label))
+        bar.ax.yaxis.set_minor_formatter(FuncFormatter(_short_label if narrow else _minor_label))
+    return bar
 
 
 def _axis_scale(ax, which, axis):
@@ -198,7 +222,7 @@ def heat_map_figure(data, law, measure):
     ax.add_patch(Rectangle((xe[0], ye[0]), xe[-1] - xe[0], ye[-1] - ye[0], zorder=0, **NO_VALUE))
     norm = _norm(grid.compressed())
     mesh = ax.pcolormesh(xe, ye, grid.T, norm=norm, cmap="viridis", shading="flat", zorder=1)
-    fig.colorbar(mesh, ax=ax, label=data.measure_label)
+    _colorbar(fig, mesh, ax, data)
     handles = [Patch(**NO_VALUE, label="no value")] if np.ma.count_masked(grid) else []
     finite = grid.compressed()
     if data.optimum and finite.size and finite.min() < WITHIN < finite.max() and min(grid.shape) > 1:
@@ -237,7 +261,7 @@ def scatter_figure(data, law, measure):
     fig, ax = _subplots(figsize=(7.8, 5.6))
     norm = _norm(y[ok])
     sc = ax.scatter(x[ok], yk[ok], c=y[ok], norm=norm, cmap="viridis", s=26, zorder=2)
-    fig.colorbar(sc, ax=ax, label=data.measure_label)
+    _colorbar(fig, sc, ax, data)
     handles = []
     if data.optimum:
         near = ok[y[ok] <= WITHIN]
@@ -252,6 +276,45 @@ def scatter_figure(data, law, measure):
     ax.grid(alpha=0.3)
     ax.set_title(f"{law}: {data.measure_title.lower()} at each point" + _none_within(data, y[ok]))
     fig.tight_layout()
+    return _png(fig)
+
+
+MAX_PAIRS = 6
+"""The most key pairs a projection figure shows (the first keys' pairs, in key order)."""
+
+
+def pairs_figure(data, law, measure):
+    """Three swept keys or more: one panel per pair of keys, every point projected onto the
+    pair and coloured by the measure of ``law``, the largest drawn last (on top), so that a
+    cell shows the worst value over the other keys; points of another status are marked."""
+    pairs = [(i, j) for i in range(len(data.axes)) for j in range(i + 1, len(data.axes))][:MAX_PAIRS]
+    cols = 2 if len(pairs) > 1 else 1
+    rows = int(np.ceil(len(pairs) / cols))
+    fig, axes = _subplots(rows, cols, figsize=(9.6, 3.4 * rows + 0.7), squeeze=False)
+    keep = drawn(data.n)
+    y = measure(law)
+    ok = keep[np.isfinite(y[keep])]
+    ok = ok[np.argsort(y[ok], kind="stable")]  # the worst on top
+    norm = _norm(y[ok])
+    handles = []
+    for ax, (i, j) in zip(axes.flat, pairs):
+        a, b = data.axes[i], data.axes[j]
+        x, yk = a.coordinate(data), b.coordinate(data)
+        sc = ax.scatter(x[ok], yk[ok], c=y[ok], norm=norm, cmap="viridis", s=24, zorder=2)
+        marks = _status_markers(ax, data, law, x, yk, keep)
+        handles = handles or marks
+        _axis_scale(ax, "x", a)
+        _axis_scale(ax, "y", b)
+        ax.set_xlabel(a.label, fontsize=9)
+        ax.set_ylabel(b.label, fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax in axes.flat[len(pairs):]:
+        ax.set_visible(False)
+    fig.subplots_adjust(left=0.09, right=0.86, bottom=0.1 if handles else 0.07, top=0.9, wspace=0.4, hspace=0.38)
+    _colorbar(fig, sc, axes.ravel().tolist(), data)
+    if handles:
+        fig.legend(handles=handles, fontsize=8, loc="lower center", ncol=len(handles), frameon=False)
+    fig.suptitle(f"{law}: {data.measure_title.lower()}, worst over the other keys" + _none_within(data, y[ok]))
     return _png(fig)
 
 
