@@ -44,13 +44,15 @@ def gain_expressions(problem, delta):
     nodes, weights = _gauss(N_GAUSS)
     mu_fun = ca.Function("mu", [t], [mu_expression(problem, t)])
     s_vals = t - delta + delta * nodes  # outer nodes s_k in [t - delta, t]
+    mu_nodes = mu_fun.map(N_GAUSS)  # mu at the inner nodes of one s_k, in one call
+    inner_r, inner_w = ca.DM(nodes).T, ca.DM(weights)
     S = ca.SX.zeros(m, m)
     for sk, wk in zip(ca.vertsplit(s_vals), weights):
         # beta_mu(s, t) = ∫_t^s mu = (s - t) ∫_0^1 mu(t + (s - t) r) dr
-        beta = (sk - t) * sum(w * mu_fun(t + (sk - t) * r) for r, w in zip(nodes, weights))
+        beta = (sk - t) * ca.mtimes(mu_nodes(t + (sk - t) * inner_r), inner_w)
         for i in range(m):
             for j in range(m):
-                S[i, j] += delta * wk * beta ** (i + j) / (math.factorial(i) * math.factorial(j))
+                S[i, j] += float(delta * wk) * beta ** (i + j) / (math.factorial(i) * math.factorial(j))
     C2T = ca.DM(subsystems(n)["C2"]).T
     L = ca.solve(S, C2T)
     return t, S, L
