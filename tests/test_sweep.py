@@ -320,3 +320,26 @@ def test_local_executor_runs_a_dead_workers_chunks_again_and_gives_up_on_a_chunk
         assert run.restarts == 1
     finally:
         run.close()
+
+
+def test_sampled_data_sweep_equals_the_sampled_comparison(tmp_path):
+    """A sampled-data problem ([simulation] integrator = "fixed"): each row is what the sampled
+    comparison measures at that point (optimum on the segment, law over the horizon)."""
+    from ocp_chained.compare_sampled import compare_sampled
+    law = "st_state_feedback"
+    over = {"simulation.h": "[1e-4, 2e-4]", "boundary.x0[2]": "[0.0, 0.002]"}
+    s = sweep("msd_regulation", over, laws=[law], workers=1, out=tmp_path / "s")
+    a = s.arrays()
+    assert a[f"{law}.status"].tolist() == ["ok"] * 4
+    assert "segment" in s.meta["columns"][f"{law}.gap"] and f"{law}.residue_l2" not in s.meta["columns"]
+    for i, (h, x2) in enumerate([(1e-4, 0.0), (1e-4, 0.002), (2e-4, 0.0), (2e-4, 0.002)]):
+        assert (a["simulation.h"][i], a["boundary.x0[2]"][i]) == (h, x2)
+        p = oc.load_problem("msd_regulation", {"simulation.h": h, "boundary.x0": [0.0, 0.0, x2, 0.0]})
+        comp = compare_sampled(p, [law], sample_times=(), checks=False)
+        m = comp.laws[law].metrics
+        assert a["optimal.cost"][i] == pytest.approx(comp.optimal.cost, rel=1e-9)
+        assert a[f"{law}.cost"][i] == pytest.approx(m["cost"], rel=1e-9)
+        assert a[f"{law}.segment_cost"][i] == pytest.approx(m["segment_cost"], rel=1e-9)
+        assert a[f"{law}.gap"][i] == pytest.approx(m["gap"], rel=1e-9)
+        assert a[f"{law}.peak_input"][i] == pytest.approx(max(m["peak_u"]), rel=1e-12)
+    assert a[f"{law}.cost"][1] != a[f"{law}.cost"][0]  # the initial state reached the simulation

@@ -544,10 +544,18 @@ def worst_section(data):
 
 
 def notes_section(data, body):
+    simulation = data.info.get("problem_data", {}).get("simulation", {})
+    sampled = simulation.get("integrator") == "fixed"
     items = [
-        "Gap: J/J* − 1, the law's cost J over the same horizon, from the same initial state and "
-        "with the same cost as the optimum J* of that point. A gap at a point whose optimum is not "
-        "certified (optimum status other than optimal) is measured against an uncertified J*."
+        ("Sampled-data problem (the laws run at the sample time h with a zero-order hold): the gap "
+         "is J/J* − 1 on the segment [t0, " + f"{simulation.get('optimum_until', '?')}" + "] of the "
+         "optimum, the law's cost J there (its column segment_cost; cost is over the whole "
+         "horizon), as <code>ocp-chained compare</code> measures it on such a problem. A gap at a "
+         "point whose optimum is not certified is measured against an uncertified J*."
+         if sampled else
+         "Gap: J/J* − 1, the law's cost J over the same horizon, from the same initial state and "
+         "with the same cost as the optimum J* of that point. A gap at a point whose optimum is not "
+         "certified (optimum status other than optimal) is measured against an uncertified J*.")
         if data.optimum else
         "Law-only sweep: no optimum was solved, so the figures and tables show the cost J of each "
         "law instead of its gap to the optimum.",

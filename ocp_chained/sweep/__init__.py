@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .runner import LAW_FIELDS, OPTIMAL_FIELDS, run_chunk
+from .runner import LAW_FIELDS, OPTIMAL_FIELDS, SAMPLED_LAW_FIELDS, run_chunk
 from .spec import MAX_POINTS, make_grid, parse_key, point_overrides
 from .store import SWEEP_CSV, SWEEP_JSON, SWEEP_NPZ, SweepFolder
 
@@ -53,6 +53,26 @@ _DESCRIPTIONS = {
     "peak_input": "max_t |u(t)|",
     "error": "why a part of the point could not be computed (empty when everything ran)",
 }
+
+
+_SAMPLED_DESCRIPTIONS = {
+    "optimal.cost": "J*, the optimal cost on the segment [t0, simulation.optimum_until] (problem units)",
+    "optimal.status": "status of the optimum on the segment [t0, simulation.optimum_until]: optimal / "
+                      "mesh_unresolved / check_failed / an Ipopt status / error",
+    "optimal.warm_start": "-1: each sampled-data point's optimum starts cold",
+    "status": "sampled-data loop status: ok / diverged / error",
+    "status_time": "time of divergence (empty otherwise), problem time units",
+    "cost": "the law's cost J over the whole horizon (empty when it diverged)",
+    "segment_cost": "the law's cost on the segment [t0, simulation.optimum_until] (empty when it diverged before)",
+    "gap": "segment_cost / J* - 1, J* the optimum on the segment (empty without the optimum)",
+    "final_error": "|x(tf) - target| of the error state at the end of the run",
+    "peak_input": "max |u| over every sample step",
+    "chattering": "total variation of u per second, all inputs summed",
+    "tracking_error_max": "largest residual |y - y_r| over the level segments of the output reference "
+                          "(or max |e| in the sine's tracking window; empty without an output reference)",
+}
+"""What the columns mean for a sampled-data problem (``[simulation] integrator = "fixed"``), as
+``ocp-chained compare`` measures it there (:mod:`ocp_chained.compare_sampled`)."""
 
 
 def chunk_size_for(n_points):
@@ -131,9 +151,10 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
 
     if not isinstance(problem, Problem):
         problem = load_problem(problem)
-    if problem.simulation["integrator"] == "fixed":
-        raise ValueError(f"problem {problem.name!r}: sweeps of sampled-data problems "
-                         "([simulation] integrator = \"fixed\") are not supported")
+    sampled = problem.simulation["integrator"] == "fixed"
+    if sampled and optimum:
+        from ..compare_sampled import segment_problem
+        segment_problem(problem)  # "simulation.optimum_until: needed ..."
     names = list(applicable_laws(problem) if laws is None else laws)
     for name in names:
         law_factory(name)  # "--laws: unknown law ..."
@@ -150,7 +171,8 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
         raise ValueError(f"--chunk-size: expected a whole number >= 1, got {chunk_size!r}")
     columns = (["point"] + grid.columns
                + ([f"optimal.{f}" for f in OPTIMAL_FIELDS] if optimum else [])
-               + [f"{name}.{f}" for name in names for f in LAW_FIELDS] + ["error"])
+               + [f"{name}.{f}" for name in names for f in (SAMPLED_LAW_FIELDS if sampled else LAW_FIELDS)]
+               + ["error"])
     meta = {"kind": "ocp-chained sweep", "format": 1, "problem": problem.name,
             "problem_file": _problem_file(problem),
             "problem_data": json.loads(problem.to_json()),
@@ -158,7 +180,7 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
             "combine": combine, "laws": names, "optimum": bool(optimum),
             "solver": solver if isinstance(solver, str) else str(solver), "checks": bool(checks),
             "n_points": n, "points_done": 0, "complete": False,
-            "columns": {c: _describe(c) for c in columns}, "versions": _versions(),
+            "columns": {c: _describe(c, sampled) for c in columns}, "versions": _versions(),
             "run_id": uuid.uuid4().hex, "started": datetime.datetime.now(datetime.timezone.utc).isoformat(),
             "elapsed_s": 0.0, "executor": None, "workers": None, "chunk_size": size,
             "law_points": LAW_POINTS, "keep_trajectories": bool(keep_trajectories)}
@@ -266,13 +288,14 @@ def _validate(problem, grid, x0s, groups, first_of_each_problem=False):
             raise ValueError(f"--over {named} (point {i}): {exc}") from None
 
 
-def _describe(column):
-    if column in _DESCRIPTIONS:
-        return _DESCRIPTIONS[column]
+def _describe(column, sampled=False):
+    described = {**_DESCRIPTIONS, **_SAMPLED_DESCRIPTIONS} if sampled else _DESCRIPTIONS
+    if column in described:
+        return described[column]
     head, _, field = column.rpartition(".")
-    if field in _DESCRIPTIONS and field not in ("point", "error") and column.count(".") == 1 \
-            and not column.startswith(("boundary.", "model.", "horizon.")):
-        return f"law {head}: {_DESCRIPTIONS[field]}"
+    if field in described and field not in ("point", "error") and column.count(".") == 1 \
+            and not column.startswith(("boundary.", "model.", "horizon.", "simulation.")):
+        return f"law {head}: {described[field]}"
     return "swept value of this key (problem units)"
 
 

@@ -25,6 +25,10 @@ with the same functions (``solve_riccati``, ``make_problem_law``, ``undefined_la
   fixed by point index, so the neighbour does not depend on which worker runs what. A
   warm start that does not converge is retried cold. With ``checks`` or a preset that
   refines the mesh, each point is a plain :func:`~ocp_chained.solve_optimal` (cold).
+- **Sampled-data problems** (``[simulation] integrator = "fixed"``): each point is what
+  ``compare`` does there (:mod:`~ocp_chained.compare_sampled`, without its sample-time
+  study): the optimum of the point's segment problem (cold), each law by the fixed-step
+  simulator, the fields :data:`SAMPLED_LAW_FIELDS`.
 - **No batched simulation.** A CasADi ``map`` of the closed-loop integrator over many
   initial states costs the same per state as one call (CVODES does the same steps: 3 ms
   a point of ``car_tracking``/``sfso``), so each point is one ``Simulator.run`` on the
@@ -41,7 +45,8 @@ from collections import OrderedDict
 
 import numpy as np
 
-__all__ = ["run_chunk", "prime", "watch_parent", "group_key", "LAW_FIELDS", "OPTIMAL_FIELDS", "MAX_GROUPS"]
+__all__ = ["run_chunk", "prime", "watch_parent", "group_key", "LAW_FIELDS", "SAMPLED_LAW_FIELDS",
+           "OPTIMAL_FIELDS", "MAX_GROUPS"]
 
 MAX_GROUPS = 8
 """Groups (distinct problems) a worker keeps built; the least recently used is dropped."""
@@ -50,6 +55,10 @@ OPTIMAL_FIELDS = ("status", "cost", "iterations", "warm_start", "mesh_error", "h
                   "stationarity_max", "costate_residual_max", "solve_time_s")
 LAW_FIELDS = ("status", "status_time", "cost", "gap", "residue_l2", "residue_max", "final_error",
               "rate", "peak_input")
+SAMPLED_LAW_FIELDS = ("status", "status_time", "cost", "segment_cost", "gap", "final_error", "peak_input",
+                      "chattering", "tracking_error_max")
+"""A sampled-data law's fields (``[simulation] integrator = "fixed"``), as ``compare`` measures it
+(:func:`~ocp_chained.compare_sampled.sampled_metrics`): no residue or rate there."""
 
 _GROUPS = OrderedDict()
 _LOCK = threading.Lock()
@@ -238,6 +247,10 @@ def _run_chunk(task):
             _fail(row, task, f"{type(exc).__name__}: {exc}")
             rows.append(row)
             continue
+        if problem.simulation["integrator"] == "fixed":
+            arrays.update(_sampled_point(row, group.problem, point, task))
+            rows.append(row)
+            continue
         cost = None
         if task["optimum"]:
             sol, warm = _optimum(group, problem, task, previous)
@@ -316,12 +329,67 @@ def _law_row(row, name, group, problem, cost, task):
     return traj
 
 
+def _sampled_point(row, base, point, task):
+    """A sampled-data point, as ``compare`` measures it (:func:`~ocp_chained.compare_sampled.compare_sampled`
+    without its sample-time study): the optimum on ``[t0, optimum_until]`` (cold), each law
+    over the horizon by the fixed-step simulator; the trajectories if kept."""
+    from ..compare_sampled import sampled_metrics, segment_problem
+    from ..laws import make_problem_law
+    from ..optimal import solve_optimal
+    from ..sampled import SampledSimulator
+    arrays = {}
+    try:  # the point's problem with its initial state in the data too (the segment is re-derived)
+        problem = base.with_initial(point["initial"]) if point["initial"] else base
+    except Exception as exc:  # noqa: BLE001
+        _fail(row, task, f"{type(exc).__name__}: {exc}")
+        return arrays
+    cost = None
+    if task["optimum"]:
+        try:
+            sol = solve_optimal(segment_problem(problem), solver=task["solver"], convergence=task["checks"])
+        except Exception as exc:  # noqa: BLE001
+            sol = f"optimal: {type(exc).__name__}: {' '.join(str(exc).split())}"
+            row["error"] = sol
+        _optimal_row(row, sol, -1)
+        if not isinstance(sol, str):
+            cost = sol.cost
+            if task["keep_trajectories"]:
+                arrays.update(_arrays(point["point"], "optimal", sol))
+    for name in task["laws"]:
+        row.update({f"{name}.{f}": np.nan for f in SAMPLED_LAW_FIELDS})
+        try:
+            traj = SampledSimulator(problem, make_problem_law(name, problem)).run()
+            m = sampled_metrics(problem, traj, cost)
+        except Exception as exc:  # noqa: BLE001
+            row[f"{name}.status"] = "error"
+            row["error"] = row["error"] or f"{name}: {type(exc).__name__}: {' '.join(str(exc).split())}"
+            continue
+        residuals = [s["residual"] for s in m["segments"] if s["residual"] is not None]
+        tracking = max(residuals) if residuals else m.get("tracking_max")
+        final = problem.state_target(traj.t[-1:])[0]
+        row.update({f"{name}.status": m["status"], f"{name}.status_time": _number(m["diverged_at"]),
+                    f"{name}.cost": _number(m["cost"]), f"{name}.segment_cost": _number(m["segment_cost"]),
+                    f"{name}.gap": _number(m["gap"]),
+                    f"{name}.final_error": float(np.linalg.norm(traj.x[-1] - final)),
+                    f"{name}.peak_input": float(max(m["peak_u"])), f"{name}.chattering": m["chattering"],
+                    f"{name}.tracking_error_max": _number(tracking)})
+        if task["keep_trajectories"]:
+            arrays.update(_arrays(point["point"], name, traj))
+    return arrays
+
+
+def _number(value):
+    return np.nan if value is None else float(value)
+
+
 def _fail(row, task, message):
     """A point whose problem could not be built: every status ``error``."""
     if task["optimum"]:
         _optimal_row(row, None, -1)
+    fields = SAMPLED_LAW_FIELDS if task["problem"]["data"].get("simulation", {}).get("integrator") == "fixed" \
+        else LAW_FIELDS
     for name in task["laws"]:
-        row.update({f"{name}.{f}": np.nan for f in LAW_FIELDS})
+        row.update({f"{name}.{f}": np.nan for f in fields})
         row[f"{name}.status"] = "error"
     row["error"] = " ".join(message.split())
 
