@@ -30,7 +30,8 @@ from .laws.sliding import observer_errors
 from .optimal import solve_optimal
 from .sampled import SampledSimulator
 
-__all__ = ["SampledComparison", "compare_sampled", "segment_problem", "sampled_metrics", "SAMPLE_TIMES"]
+__all__ = ["SampledComparison", "compare_sampled", "segment_problem", "sampled_metrics", "worst_tracking_error",
+           "SAMPLE_TIMES"]
 
 SAMPLE_TIMES = (1e-5, 1e-4, 1e-3)
 TRACKING_AFTER = 20.0  # s of reference before the tracking window starts
@@ -83,6 +84,13 @@ def sampled_metrics(problem, traj, optimal_cost=None):
             out["tracking_window"] = [a, p.tf]
             out["tracking_max"], out["tracking_rms"] = window_error(traj.t, traj.x[:, ref.state], e_peak, a, p.tf)
     return out
+
+
+def worst_tracking_error(metrics):
+    """The largest residual over the level segments of :func:`sampled_metrics`, or for a sine
+    reference ``max |e|`` in its tracking window; ``None`` without either."""
+    res = [s["residual"] for s in metrics["segments"] if s["residual"] is not None]
+    return max(res) if res else metrics.get("tracking_max")
 
 
 @dataclass
@@ -172,8 +180,7 @@ class SampledComparison:
         for name, r in self.laws.items():
             m = r.metrics
             status = m["status"] if m["diverged_at"] is None else f"diverged {m['diverged_at']:.3f}s"
-            res = [s["residual"] for s in m["segments"] if s["residual"] is not None]
-            resid = max(res) if res else m.get("tracking_max")
+            resid = worst_tracking_error(m)
             gap = f"{100 * m['gap']:+9.2f}%" if m["gap"] is not None else f"{'-':>10s}"
             cost = f"{m['segment_cost']:11.5g}" if m["segment_cost"] is not None else f"{'-':>11s}"
             resid = f"{resid:10.3g}" if resid is not None else f"{'-':>10s}"

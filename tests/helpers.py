@@ -1,4 +1,6 @@
 """Small helpers shared by the tests (pytest puts this folder on sys.path)."""
+from html.parser import HTMLParser
+
 import casadi as ca
 import numpy as np
 
@@ -26,3 +28,20 @@ def chunk_or_die(task):
                 open(marker, "w").close()
             os._exit(1)
     return task["chunk"]
+
+
+class HTMLTags(HTMLParser):
+    """The start tags of a page, in order, with their attributes as ``(tag, name, value)``;
+    ``images()``: the ``src`` of every ``<img>``."""
+
+    def __init__(self, page):
+        super().__init__()
+        self.tags, self.attrs = [], []
+        self.feed(page)
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.append(tag)
+        self.attrs.extend((tag, k, v or "") for k, v in attrs)
+
+    def images(self):
+        return [v for tag, k, v in self.attrs if tag == "img" and k == "src"]

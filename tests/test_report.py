@@ -4,13 +4,13 @@ import json
 import re
 import subprocess
 import sys
-from html.parser import HTMLParser
 
 import pytest
 
 import ocp_chained as oc
 
 import browser
+from helpers import HTMLTags
 
 SECTIONS = ["summary", "problem", "optimum", "laws", "analysis", "figures", "notes"]
 
@@ -32,16 +32,6 @@ def reports(tmp_path_factory):
     return out
 
 
-class _Collect(HTMLParser):
-    def __init__(self):
-        super().__init__()
-        self.tags, self.attrs = [], []
-
-    def handle_starttag(self, tag, attrs):
-        self.tags.append(tag)
-        self.attrs.extend((tag, k, v or "") for k, v in attrs)
-
-
 def _numbers_in(html_text, name):
     row = re.search(rf"<tr><td class=\"l\"><b>{name}</b></td>(.*?)</tr>", html_text, re.S).group(1)
     return [re.sub("<.*?>", "", c) for c in re.findall(r"<td[^>]*>(.*?)</td>", row)]
@@ -51,9 +41,8 @@ def _numbers_in(html_text, name):
 def test_report_files_and_self_containment(reports, name):
     folder, proc = reports[name]
     html_text = (folder / "report.html").read_text()
-    parser = _Collect()
-    parser.feed(html_text)
-    imgs = [v for tag, k, v in parser.attrs if tag == "img" and k == "src"]
+    parser = HTMLTags(html_text)
+    imgs = parser.images()
     assert len(imgs) >= 5
     assert all(src.startswith("data:image/png;base64,") for src in imgs)
     for src in imgs:  # every embedded figure is a real PNG

@@ -166,7 +166,7 @@ def test_a_failed_warm_start_is_retried_cold(monkeypatch):
     x0s = np.array([problem.with_overrides({"boundary.x0": [v, -1, np.pi, 0]}).x0 for v in (-3, -2.5, -2)])
     settings = {"problem": {"data": problem.source_data, "name": problem.name, "source": problem.source},
                 "laws": [], "optimum": True, "solver": "default", "checks": False, "n_points": LAW_POINTS,
-                "keep_trajectories": False}
+                "keep_trajectories": False, "allow_modules": False, "sampled": False}
     rows = runner.run_chunk(_task(settings, grid, 0, 3, x0s, problem))["rows"]
     assert calls == [False, True, False, True, False]  # cold; warm fails, cold; warm fails, cold
     assert [r["optimal.warm_start"] for r in rows] == [-1, -1, -1]

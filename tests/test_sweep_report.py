@@ -5,7 +5,6 @@ import csv
 import json
 import re
 import shlex
-from html.parser import HTMLParser
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ from ocp_chained.cli import build_parser, main, parse_sets
 from ocp_chained.report.sweep import read_sweep, reproduce_command, sweep_report
 
 import browser
+from helpers import HTMLTags
 
 LAW_FIELDS = ["status", "status_time", "cost", "gap", "residue_l2", "residue_max", "final_error",
               "rate", "peak_input"]
@@ -94,29 +94,18 @@ def mixed_status(p, values, law):
     return {3: "diverged", 5: "singular", 8: "not applicable", 9: "error"}.get(p % 11, "ok") if law == "sfso" else "ok"
 
 
-class _Collect(HTMLParser):
-    def __init__(self):
-        super().__init__()
-        self.tags, self.imgs = [], []
-
-    def handle_starttag(self, tag, attrs):
-        self.tags.append(tag)
-        self.imgs += [v for k, v in attrs if tag == "img" and k == "src"]
-
-
 def check_self_contained(page):
     """No scripts, links or remote URLs; every image an embedded PNG; returns the image count."""
-    parser = _Collect()
-    parser.feed(page)
+    parser = HTMLTags(page)
     assert "script" not in parser.tags and "link" not in parser.tags
     assert not re.search(r"(src|href)=\"(?!data:)", page)
     assert "http://" not in page and "https://" not in page
-    for src in parser.imgs:
+    for src in parser.images():
         assert src.startswith("data:image/png;base64,")
         assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
     for sec in SECTIONS:
         assert f'<section id="{sec}"' in page
-    return len(parser.imgs)
+    return len(parser.images())
 
 
 X0 = {"key": "boundary.x0[0]", "spec": "linspace(-3,-1,9)", "values": list(np.linspace(-3, -1, 9))}

@@ -14,6 +14,7 @@ import html
 import numpy as np
 
 from ..analysis import running_cost_history
+from ..compare_sampled import worst_tracking_error
 from .figures import OPT_STYLE, Figure, _colors, _finish, _png, _subplots
 from .html import CSS, _fmt, _matrix, _table, figures_section, notes_section
 from .output import write_report
@@ -120,10 +121,7 @@ def cost_figure(comp, colors):
 
 def _worst(metrics):
     """The largest residual (levels) or max tracking error (sine); ``None`` if diverged."""
-    if metrics["diverged_at"] is not None:
-        return None
-    res = [s["residual"] for s in metrics["segments"] if s["residual"] is not None]
-    return max(res) if res else metrics.get("tracking_max")
+    return None if metrics["diverged_at"] is not None else worst_tracking_error(metrics)
 
 
 def sample_time_figure(comp, colors):

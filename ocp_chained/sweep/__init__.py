@@ -207,7 +207,8 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
         spec = {"data": problem.source_data, "name": problem.name, "source": problem.source}
         settings = {"problem": spec, "laws": names, "optimum": bool(optimum), "solver": meta["solver"],
                     "checks": bool(checks), "n_points": LAW_POINTS, "keep_trajectories": bool(keep_trajectories),
-                    "allow_modules": modules_allowed()}  # a model named by module path: the workers too
+                    "allow_modules": modules_allowed(),  # a model named by module path: the workers too
+                    "sampled": sampled}
         tasks = (_task(settings, grid, k, size, x0s, problem) for k in chunks)
         computed = 0
         try:

@@ -177,7 +177,7 @@ def _group(task, point):
         return _GROUPS[key]
     spec = task["problem"]
     data = apply_overrides(spec["data"], {**point["structural"], **point["initial"]})
-    with allowing_modules(task.get("allow_modules", False)):  # as the parent allowed it
+    with allowing_modules(task["allow_modules"]):  # as the parent allowed it
         problem = Problem(data, name=spec["name"], source=spec["source"])
     group = _Group(problem, task)
     _GROUPS[key] = group
@@ -222,7 +222,8 @@ def run_chunk(task):
         (each with ``point``, ``structural`` and ``initial`` overrides, validated ``x0``),
         ``problem`` (``data``, ``name``, ``source``), ``laws``, ``optimum``, ``solver``,
         ``checks``, ``n_points``, ``keep_trajectories``, ``allow_modules`` (whether the
-        problem may name a user module: as the parent process allowed it).
+        problem may name a user module: as the parent process allowed it), ``sampled``
+        (a sampled-data problem: :data:`SAMPLED_LAW_FIELDS`).
 
     Returns
     -------
@@ -333,7 +334,7 @@ def _sampled_point(row, base, point, task):
     """A sampled-data point, as ``compare`` measures it (:func:`~ocp_chained.compare_sampled.compare_sampled`
     without its sample-time study): the optimum on ``[t0, optimum_until]`` (cold), each law
     over the horizon by the fixed-step simulator; the trajectories if kept."""
-    from ..compare_sampled import sampled_metrics, segment_problem
+    from ..compare_sampled import sampled_metrics, segment_problem, worst_tracking_error
     from ..laws import make_problem_law
     from ..optimal import solve_optimal
     from ..sampled import SampledSimulator
@@ -364,15 +365,13 @@ def _sampled_point(row, base, point, task):
             row[f"{name}.status"] = "error"
             row["error"] = row["error"] or f"{name}: {type(exc).__name__}: {' '.join(str(exc).split())}"
             continue
-        residuals = [s["residual"] for s in m["segments"] if s["residual"] is not None]
-        tracking = max(residuals) if residuals else m.get("tracking_max")
         final = problem.state_target(traj.t[-1:])[0]
         row.update({f"{name}.status": m["status"], f"{name}.status_time": _number(m["diverged_at"]),
                     f"{name}.cost": _number(m["cost"]), f"{name}.segment_cost": _number(m["segment_cost"]),
                     f"{name}.gap": _number(m["gap"]),
                     f"{name}.final_error": float(np.linalg.norm(traj.x[-1] - final)),
                     f"{name}.peak_input": float(max(m["peak_u"])), f"{name}.chattering": m["chattering"],
-                    f"{name}.tracking_error_max": _number(tracking)})
+                    f"{name}.tracking_error_max": _number(worst_tracking_error(m))})
         if task["keep_trajectories"]:
             arrays.update(_arrays(point["point"], name, traj))
     return arrays
@@ -386,8 +385,7 @@ def _fail(row, task, message):
     """A point whose problem could not be built: every status ``error``."""
     if task["optimum"]:
         _optimal_row(row, None, -1)
-    fields = SAMPLED_LAW_FIELDS if task["problem"]["data"].get("simulation", {}).get("integrator") == "fixed" \
-        else LAW_FIELDS
+    fields = SAMPLED_LAW_FIELDS if task["sampled"] else LAW_FIELDS
     for name in task["laws"]:
         row.update({f"{name}.{f}": np.nan for f in fields})
         row[f"{name}.status"] = "error"
