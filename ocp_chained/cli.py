@@ -416,7 +416,7 @@ def build_parser():
     p = sub.add_parser("sweep", help="run a problem over a grid of initial states, parameters or horizons",
                        description="Solve the optimum and run the laws at every point of a grid of problem "
                                    "keys, in chunks on a local process pool or a Dask cluster; write "
-                                   "sweep.csv (one row per point), sweep.npz and sweep.json as chunks finish. "
+                                   "sweep.csv (one row per point), sweep.npz and sweep.json (finished chunks are kept as they arrive). "
                                    "SPEC: a JSON list, linspace(a,b,n), logspace(a,b,n), random(n, seed=S, "
                                    "low=a, high=b) (uniform) or lhs(n, seed=S, low=a, high=b) (Latin "
                                    "hypercube). Exit status 0 when every point ran (per-point statuses are "

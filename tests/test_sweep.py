@@ -60,7 +60,8 @@ def test_grid_order_zip_and_components():
                                  ({"a b": "[1]"}, "product", "dotted"),
                                  ({"a": "[1,2]", "b": "[1]"}, "zip", "same number"),
                                  ({"boundary.x0": "[[1]]", "boundary.x0[1]": "[1]"}, "product", "both"),
-                                 ({"a": "linspace(0,1,1000)", "b": "linspace(0,1,1001)"}, "product", "at most")]:
+                                 ({"a": "linspace(0,1,1000)", "b": "linspace(0,1,1001)"}, "product", "at most"),
+                                 ({"boundary.x0[0]": "[1]", "boundary.x0[0] ": "[2]"}, "product", "given twice")]:
         with pytest.raises(ValueError, match=words):
             make_grid(over, combine)
 
@@ -256,6 +257,12 @@ def test_sigkill_then_resume_gives_the_same_rows(tmp_path):
     proc.wait()
     done = len(list((killed / ".sweep-parts").glob("part-*.npz")))
     assert 3 <= done < 12 and not (killed / "sweep.csv").exists()
+    # its page: the rows of the chunks finished before the kill
+    from ocp_chained.report.sweep import read_sweep, sweep_report
+    assert sorted(read_sweep(killed).point.tolist()) == sorted(
+        p for part in (killed / ".sweep-parts").glob("part-*.npz") for p in np.load(part)["point"].tolist())
+    page = sweep_report(killed, tmp_path / "partial_page").read_text()
+    assert f"{2 * done} of 24" in page and "incomplete" in page
     # the unfinished folder: no rerun without --resume, no other sweep into it
     r = _cli([*SWEEP_ARGS, "--out", str(killed), "--quiet"])
     assert r.returncode == 2 and "unfinished sweep" in r.stderr and "--resume" in r.stderr

@@ -1,8 +1,9 @@
 """The sweep page: one self-contained HTML file of a sweep folder, with its figures as PNGs.
 
 ``sweep_report(sweep_dir, out_dir)`` reads only the sweep's files (``sweep.json`` and
-``sweep.npz`` when the sweep is complete, else the rows of ``sweep.csv`` written so far,
-if any; the format is the sweep engine's, see :mod:`ocp_chained.sweep`) and writes ``sweep.html``
+``sweep.npz`` when the sweep is complete, else the chunks finished so far, in
+``.sweep-parts``, or the rows of a ``sweep.csv``; the format is the sweep engine's, see
+:mod:`ocp_chained.sweep`) and writes ``sweep.html``
 (figures embedded as PNG data, inline CSS, no scripts, no external resources) and every
 figure as a PNG, as one unit (:class:`~ocp_chained.io.ResultFolder`), by default into the
 sub-folder ``report`` of the sweep folder. The page is a function of the sweep files only
@@ -33,6 +34,7 @@ import numpy as np
 
 from ..io import ResultFolder
 from ..references import cited, format_reference
+from ..sweep.store import PARTS
 from .figures import Figure
 from .html import CSS, _fmt, _table, figures_section
 from .sweep_figures import (MAX_DRAWN, MAX_PAIRS, WITHIN, heat_map_figure, histogram_figure, line_figure,
@@ -228,16 +230,23 @@ def _header(path):
         return next(csv.reader(fh), [])
 
 
-def _read_npz(path, numbers, texts):
-    with np.load(path, allow_pickle=False) as z:
-        point = np.asarray(z["point"], dtype=int)
-        get = lambda name, fill: z[name] if name in z.files else np.full(point.size, fill)  # noqa: E731
-        cols = {name: np.asarray(get(name, np.nan), dtype=float) for name in numbers}
-        text = {}
-        for name in texts:
-            labels, codes = np.unique(np.asarray(get(name, ""), dtype=str), return_inverse=True)
-            text[name] = Statuses(tuple(str(s) for s in labels), codes.astype(np.int32))
-    return point, cols, text
+def _read_npz(paths, numbers, texts):
+    """The columns of ``sweep.npz``, or of the chunk files of an unfinished sweep, joined."""
+    points, cols, raw = [], {name: [] for name in numbers}, {name: [] for name in texts}
+    for path in paths:
+        with np.load(path, allow_pickle=False) as z:
+            point = np.asarray(z["point"], dtype=int)
+            get = lambda name, fill: z[name] if name in z.files else np.full(point.size, fill)  # noqa: E731
+            points.append(point)
+            for name in numbers:
+                cols[name].append(np.asarray(get(name, np.nan), dtype=float))
+            for name in texts:
+                raw[name].append(np.asarray(get(name, ""), dtype=str))
+    text = {}
+    for name, parts in raw.items():
+        labels, codes = np.unique(np.concatenate(parts), return_inverse=True)
+        text[name] = Statuses(tuple(str(s) for s in labels), codes.astype(np.int32))
+    return np.concatenate(points), {k: np.concatenate(v) for k, v in cols.items()}, text
 
 
 def _read_csv(path, numbers, texts, n_max):
@@ -252,7 +261,7 @@ def _read_csv(path, numbers, texts, n_max):
         header = next(reader, [])
         where = {name: k for k, name in enumerate(header)}
         for row in reader:
-            if len(row) != len(header) or count == n_max:  # a torn last line of a running sweep
+            if len(row) != len(header) or count == n_max:  # a torn last line (a CSV cut while written)
                 continue
             point[count] = int(row[where["point"]])
             for name, arr in cols.items():
@@ -289,8 +298,10 @@ def read_sweep(sweep_dir):
     except (OSError, ValueError) as exc:
         raise ValueError(f"{str(sweep_dir)!r} is not a sweep folder (sweep.json: {exc})") from None
     path = sweep_dir / "sweep.npz"
-    if not (info.get("complete") and path.is_file()):  # rows so far: the CSV
-        path = sweep_dir / "sweep.csv"
+    parts = [path]
+    if not (info.get("complete") and path.is_file()):  # rows so far: the finished chunks (or a CSV)
+        parts = sorted((sweep_dir / PARTS).glob("part-*.npz"))
+        path = parts[0] if parts else sweep_dir / "sweep.csv"
         if not path.is_file():
             raise ValueError(f"{str(sweep_dir)!r} holds no table yet: the sweep is not finished "
                              f"({info.get('points_done', 0)} of {info.get('n_points', '?')} points); finish it "
@@ -301,7 +312,7 @@ def read_sweep(sweep_dir):
     swept = [c for a in axes for c in a.columns]
     numbers, texts = _wanted(info)
     if path.suffix == ".npz":
-        point, cols, text = _read_npz(path, numbers + swept, texts)
+        point, cols, text = _read_npz(parts, numbers + swept, texts)
     else:
         point, cols, text = _read_csv(path, numbers + swept, texts, int(info["n_points"]))
     if point.size == 0:
@@ -436,7 +447,7 @@ def _spec_rows(data):
 def header_section(data, titles):
     info = data.info
     problem = info.get("problem_data") or {}
-    done = f"{info.get('points_done', data.n)} of {info['n_points']}"
+    done = f"{info['points_done'] if info.get('complete') else data.n} of {info['n_points']}"
     rows = [("problem", f"{html.escape(str(info['problem']))}"
              + (f" — {html.escape(problem['description'])}" if problem.get("description") else "")),
             ("grid", html.escape(("product of the swept keys" if info.get("combine", "product") == "product"

@@ -19,6 +19,7 @@ Several keys form the product grid (row-major: the last key varies fastest) or, 
 from __future__ import annotations
 
 import json
+import math
 import re
 import zlib
 from dataclasses import dataclass
@@ -219,7 +220,7 @@ class Grid:
 
     @property
     def size(self):
-        return int(np.prod(self.shape)) if self.combine == "product" else len(self.axes[0].values)
+        return math.prod(self.shape) if self.combine == "product" else len(self.axes[0].values)
 
     def indices(self, point):
         """The value index of each axis at ``point``."""
@@ -259,12 +260,13 @@ def make_grid(over, combine="product"):
         raise ValueError("--over: give at least one KEY=SPEC (e.g. --over boundary.x0[0]=linspace(-3,-1,5))")
     if len(over) > MAX_KEYS:
         raise ValueError(f"--over: {len(over)} keys; a sweep may sweep at most {MAX_KEYS}")
-    axes, seen = [], set()
-    for key, spec in over.items():
-        base, index = parse_key(key)
-        if key in seen:
+    axes, parsed = [], []
+    for raw, spec in over.items():
+        base, index = parse_key(raw)
+        key = base if index is None else f"{base}[{index}]"  # one spelling per key
+        if (base, index) in parsed:
             raise ValueError(f"--over {key}: given twice")
-        seen.add(key)
+        parsed.append((base, index))
         values = parse_spec(key, spec)
         where = f"--over {key}={spec if isinstance(spec, str) else json.dumps(spec)}"
         vectors = [isinstance(v, list) for v in values]
@@ -274,15 +276,14 @@ def make_grid(over, combine="product"):
             raise ValueError(f"{where}: expected numbers, or (for a whole-vector key) lists of "
                              "numbers of one length")
         axes.append(Axis(key, spec if isinstance(spec, str) else json.dumps(spec), values))
-    clash = {parse_key(a.key)[0] for a in axes if parse_key(a.key)[1] is None} & \
-        {parse_key(a.key)[0] for a in axes if parse_key(a.key)[1] is not None}
+    clash = {base for base, index in parsed if index is None} & {base for base, index in parsed if index is not None}
     if clash:
         raise ValueError(f"--over {sorted(clash)[0]}: swept both whole and by component")
     if combine == "zip" and len({len(a.values) for a in axes}) != 1:
         raise ValueError("--zip: every --over needs the same number of values, got "
                          + ", ".join(f"{a.key}: {len(a.values)}" for a in axes))
     grid = Grid(tuple(axes), combine)
-    n = grid.size if combine == "zip" else int(np.prod([float(s) for s in grid.shape]))
+    n = grid.size  # (exact integers: no overflow before the check)
     if n > MAX_POINTS:
         raise ValueError(f"--over: the grid has {n} points; a sweep may have at most {MAX_POINTS}")
     return grid
