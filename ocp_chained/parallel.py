@@ -47,6 +47,7 @@ def _worker_part(calls, group):
 
 
 def _stop(children):
+    """Kill and reap the workers whose results were not read (their pipes still open)."""
     for pid, read, _ in children:
         os.close(read)
         os.kill(pid, signal.SIGKILL)
@@ -89,10 +90,14 @@ def forked(calls, workers=None):
         results = {i: calls[i]() for i in groups[0]}
         sent = {}
         while children:
-            pid, read, group = children[0]
-            with os.fdopen(read, "rb") as inp:
-                data = inp.read()
-            children.pop(0)
+            pid, read, group = children.pop(0)
+            try:
+                with os.fdopen(read, "rb") as inp:  # (closes the pipe, also when interrupted)
+                    data = inp.read()
+            except BaseException:  # e.g. Ctrl-C while waiting: this worker is stopped too
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+                raise
             _, status = os.waitpid(pid, 0)
             try:
                 part = pickle.loads(data) if status == 0 else []

@@ -209,3 +209,20 @@ def test_riccati_and_ucc_load_neither_scipy_integrate_nor_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+def test_interrupt_while_waiting_for_a_worker_stops_it():
+    """Ctrl-C while ``forked`` waits: KeyboardInterrupt (not a closed-pipe OSError), no worker left."""
+    import subprocess
+    import sys
+    code = ("import os, signal, subprocess, threading, time\n"
+            "from ocp_chained.parallel import forked\n"
+            "threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
+            "try:\n"
+            "    forked([lambda: 0, lambda: time.sleep(30)], workers=2)\n"
+            "except KeyboardInterrupt:\n"
+            "    print('interrupted')\n"
+            "left = subprocess.run(['pgrep', '-P', str(os.getpid())], capture_output=True, text=True).stdout\n"
+            "print('left:', left.split())\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.stdout.split("\n")[:2] == ["interrupted", "left: []"], out.stdout + out.stderr
