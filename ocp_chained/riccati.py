@@ -13,12 +13,13 @@
 
 The DRE is integrated in symmetric-vectorised form (the upper triangle of P), so P is
 symmetric by construction. Where the data are CasADi (the nominal systems of
-:mod:`ocp_chained.ltv` always are) it is compiled: one CVODES integrator (BDF, Newton with
-the exact Jacobian) in reversed time ``s = t_hi - t``, with the reference state ``x_d`` the
-matrices depend on carried in the same ODE, and the whole output grid in one call; Python
+:mod:`ocp_chained.ltv` always are) it is compiled: one CVODES integrator (Adams-Moulton,
+Newton with the exact Jacobian; :func:`~ocp_chained.dense.cvodes_options`) in reversed time
+``s = t_hi - t``, with the reference state ``x_d`` the matrices depend on carried in the
+same ODE, and the whole output grid in one call; Python
 only sets up. ``P(t)`` between the grid points is the quintic Hermite interpolant of ``P``,
 ``P'`` and ``P''`` (both from the equation), on a grid refined until the interpolant of
-every other point predicts the rest to ``dense_tol``. Python callables as data fall back to
+every other point predicts the rest to :data:`DENSE_TOL`. Python callables as data fall back to
 SciPy's LSODA with the analytic Jacobian ``dF/dP [X] = -(X Acl + Acl' X)``,
 ``Acl = A - B R^{-1} B' P`` and its dense output. ``P'(t)`` is evaluated from the equation itself.
 """
@@ -138,7 +139,7 @@ class _CompiledDRE:
         w_hi = np.zeros(0) if self.aux is None else np.asarray(self.aux(np.array([t_hi]))).ravel()
         dense = self._flow.solve(t_hi, t_hi - t_lo, np.r_[p_hi, w_hi], DENSE_TOL, columns=slice(0, self.k))
         self._check_reference(dense.times, dense.y, span)
-        return dense
+        return dense.part(slice(0, self.k))  # P only (the reference has served)
 
     def _check_reference(self, times, Y, span):
         """The reference state integrated backward with P must be the forward one."""
@@ -199,12 +200,12 @@ class DRESolution:
     def P(self, t):
         """``P(t)``: ``(n, n)`` for a scalar ``t``, ``(len(t), n, n)`` for an array."""
         t, s = self._times(t)
-        return self._shape(t, self._rhs.sym(self._sol(s)[:self._rhs.k].T))
+        return self._shape(t, self._rhs.sym(self._sol(s).T))
 
     def Pdot(self, t):
         """``P'(t)`` from the Riccati equation itself, shaped like :meth:`P`."""
         t, s = self._times(t)
-        return self._shape(t, self._rhs.pdot(s, self._rhs.sym(self._sol(s)[:self._rhs.k].T)))
+        return self._shape(t, self._rhs.pdot(s, self._rhs.sym(self._sol(s).T)))
 
     def eigenvalues(self, t):
         """Eigenvalues of ``P(t)`` in ascending order, ``(n,)`` or ``(len(t), n)``."""
@@ -222,14 +223,17 @@ def _solver(rhs, method, rtol, atol):
             raise ValueError("method: 'cvodes' needs constant or CasADi data (A, B, Q, R); "
                              "use 'auto' or a SciPy method for Python callables")
         dre = _CompiledDRE(rhs, rtol, atol)
+        fallback = []  # LSODA's sweep, once CVODES has failed (then used for every later sweep)
 
         def sweep(t_hi, t_lo, P_hi):
-            try:
-                return dre.sweep(t_hi, t_lo, np.asarray(P_hi, dtype=float)[rhs.iu], (t_lo, t_hi)), dre.nfev, "cvodes"
-            except RuntimeError:  # CVODES gave up, or the reference is unstable backward
-                if method != "auto":
-                    raise
-                return _solver(rhs, "LSODA", rtol, atol)(t_hi, t_lo, P_hi)  # SciPy: loaded only here
+            if not fallback:
+                try:
+                    return dre.sweep(t_hi, t_lo, np.asarray(P_hi, dtype=float)[rhs.iu], (t_lo, t_hi)), dre.nfev, "cvodes"
+                except RuntimeError:  # CVODES gave up, or the reference is unstable backward
+                    if method != "auto":
+                        raise
+                    fallback.append(_solver(rhs, "LSODA", rtol, atol))  # SciPy: loaded only here
+            return fallback[0](t_hi, t_lo, P_hi)
         return sweep
     from scipy.integrate import solve_ivp
 
@@ -325,7 +329,7 @@ def solve_periodic_dre(A, B, Q, R, t0, period, terminal=None, *, tol=1e-10, max_
     P_hi, prev, diff = _terminal(rhs, terminal), None, np.nan
     for k in range(1, max_periods + 1):
         sol, nfev, method = sweep(hi, lo, P_hi)
-        vals = sol(s)[:rhs.k]
+        vals = sol(s)
         if prev is not None:
             diff = np.linalg.norm(rhs.sym((vals - prev).T), ord=2, axis=(1, 2)).max()
             size = np.linalg.norm(rhs.sym(vals.T), ord=2, axis=(1, 2)).max()
