@@ -61,9 +61,7 @@ def riccati_spline(problem, riccati=None, step=GRID_STEP):
 def _pieces(problem, riccati, workspace):
     n = problem.nx
     sub = subsystems(n)
-    if riccati is None:
-        riccati = solve_riccati(problem)
-    p1, P2f = _shared(workspace, ("P2 spline", id(riccati)), lambda: riccati_spline(problem, riccati))
+    p1, P2f = _shared(workspace, ("P2 spline",), lambda: riccati_spline(problem, riccati))  # (one Riccati a workspace)
     q2, r1, r2 = problem.Q[1, 1], problem.R[0, 0], problem.R[1, 1]
     return n, sub, p1, P2f, q2, r1, r2
 

@@ -108,6 +108,15 @@ _WARM_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_p
                  "ipopt.mu_init": 1e-6}
 
 
+def _split_interval(F):
+    """The interval Function ``F`` as its cost and its constraints, two Functions: an
+    evaluation of f (or g) by Ipopt then computes only its own part of every interval."""
+    ins = F.sx_in()
+    g_i, q_i, path_i = F.call(ins)
+    return (ca.Function("interval_cost", ins, [q_i], F.name_in(), ["q"]),
+            ca.Function("interval_constraints", ins, [g_i, path_i], F.name_in(), ["g", "path"]))
+
+
 @functools.lru_cache(maxsize=16)
 def _scheme(cls, name, degree):
     return cls._build(name, degree)
@@ -234,6 +243,8 @@ class Collocation:
 
     def __init__(self, problem, settings=None, mesh=None, *, verbose=False, expand=False, derivatives="assembled"):
         start = time.perf_counter()
+        if derivatives not in ("assembled", "casadi"):
+            raise ValueError(f"derivatives: expected 'assembled' or 'casadi', got {derivatives!r}")
         self.problem = p = problem
         self.settings = settings if settings is not None else resolve_settings(problem)
         s = self.settings
@@ -265,12 +276,11 @@ class Collocation:
         # constraints' multipliers), and CasADi then builds no Lagrangian gradient in p (1 ms a build)
         self._opts = {**s.ipopt_options(verbose), "expand": bool(expand), "error_on_fail": False,
                       "calc_lam_p": False}
-        self._nlp = self._build_nlp()
-        if derivatives not in ("assembled", "casadi"):
-            raise ValueError(f"derivatives: expected 'assembled' or 'casadi', got {derivatives!r}")
+        graph = self._build_nlp()
+        self._nlp = {k: graph[k] for k in ("x", "p", "f", "g")}
         self.derivatives = derivatives
         if derivatives == "assembled" and not expand:
-            self._opts.update(assembled_derivatives(self, self._graph))
+            self._opts.update(assembled_derivatives(self, graph))
         self._solver = ca.nlpsol("collocation", "ipopt", self._nlp, self._opts)
         self._solver_warm = None
         self._lam_T = self._terminal_costate()
@@ -353,16 +363,10 @@ class Collocation:
               else ca.DM.zeros(p.nxd * d, N))
         tk = p.t0 + span * ca.DM(self._s[:-1]).T
         hk = span * ca.DM(np.diff(self._s)).T
-        # the cost and the constraints as two mapped Functions: an evaluation of f (or g) by
-        # Ipopt then computes only its own part of every interval
-        ins = F.sx_in()
-        g_i, q_i, path_i = F.call(ins)
-        cost = ca.Function("interval_cost", ins, [q_i], F.name_in(), ["q"])
-        cons = ca.Function("interval_constraints", ins, [g_i, path_i], F.name_in(), ["g", "path"])
+        cost, cons = self.problem_part("interval_parts", lambda: _split_interval(F))
         Q = cost.map(N)(XS, W, tk, hk, XD)
         G, PATH = cons.map(N)(XS, W, tk, hk, XD)
         XT = W[end, N - 1]
-        self._graph = {"x": V, "p": P, "W": W, "XS": XS, "XD": XD, "tf": tf, "XT": XT}
         g = [ca.vec(G)]
         if nfix:
             g.append(XT[np.flatnonzero(self._fixed).tolist()] - P[nx:nx + nfix])
@@ -371,8 +375,7 @@ class Collocation:
         if self._npath:
             g.append(ca.vec(PATH))
         J = ca.sum2(Q) + self._terminal_cost(tf, XT)
-        self._graph.update(f=J, g=ca.vertcat(*g))
-        return {"x": V, "p": P, "f": J, "g": self._graph["g"]}
+        return {"x": V, "p": P, "f": J, "g": ca.vertcat(*g), "W": W, "XS": XS, "XD": XD, "tf": tf, "XT": XT}
 
     def _terminal_cost(self, tf, xT):
         """``1/2 x(T)' S x(T) + mayer(T, x(T)) + weight T`` (T the final time)."""
