@@ -332,7 +332,7 @@ def test_local_executor_runs_a_dead_workers_chunks_again_and_gives_up_on_a_chunk
 def test_sampled_data_sweep_equals_the_sampled_comparison(tmp_path):
     """A sampled-data problem ([simulation] integrator = "fixed"): each row is what the sampled
     comparison measures at that point (optimum on the segment, law over the horizon)."""
-    from ocp_chained.compare_sampled import compare_sampled
+    from ocp_chained.compare_sampled import compare_sampled, worst_tracking_error
     law = "st_state_feedback"
     over = {"simulation.h": "[1e-4, 2e-4]", "boundary.x0[2]": "[0.0, 0.002]"}
     s = sweep("msd_regulation", over, laws=[law], workers=1, out=tmp_path / "s")
@@ -349,4 +349,6 @@ def test_sampled_data_sweep_equals_the_sampled_comparison(tmp_path):
         assert a[f"{law}.segment_cost"][i] == pytest.approx(m["segment_cost"], rel=1e-9)
         assert a[f"{law}.gap"][i] == pytest.approx(m["gap"], rel=1e-9)
         assert a[f"{law}.peak_input"][i] == pytest.approx(max(m["peak_u"]), rel=1e-12)
+        assert a[f"{law}.chattering"][i] == pytest.approx(m["chattering"], rel=1e-9)
+        assert a[f"{law}.tracking_error_max"][i] == pytest.approx(worst_tracking_error(m), rel=1e-9)
     assert a[f"{law}.cost"][1] != a[f"{law}.cost"][0]  # the initial state reached the simulation

@@ -37,6 +37,7 @@ with the same functions (``solve_riccati``, ``make_problem_law``, ``undefined_la
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import json
 import threading
@@ -77,30 +78,37 @@ class _LawSlot:
         self.name, self.shared, self.first = name, None, None  # shared: None = not known yet
 
     def get(self, group, problem):
-        if self.shared is False:
-            return _BuiltLaw(self.name, problem, group.riccati)
+        if self.shared is False:  # (known to depend on x0: no fingerprint needed)
+            return _BuiltLaw(self.name, problem, group, fingerprint=False)
         if self.first is None:
-            self.first = _BuiltLaw(self.name, problem, group.riccati)
+            self.first = _BuiltLaw(self.name, problem, group)
             return self.first
         if self.shared or np.array_equal(self.first.x0, problem.x0):
             return self.first
-        other = _BuiltLaw(self.name, problem, group.riccati)
+        other = _BuiltLaw(self.name, problem, group)
         self.shared = other.fingerprint == self.first.fingerprint
         return self.first if self.shared else other
 
 
 class _BuiltLaw:
-    """A law with its Simulator and residue Function, for one problem."""
+    """A law with its simulator (a :class:`~ocp_chained.sampled.SampledSimulator` on a
+    sampled-data problem) and residue Function, for one problem."""
 
-    def __init__(self, name, problem, riccati):
+    def __init__(self, name, problem, group, fingerprint=True):
         from ..laws import HybridLaw, make_problem_law, shared_arguments
-        from ..simulate import Simulator
         self.x0 = problem.x0.copy()
-        self.law = make_problem_law(name, problem, **shared_arguments(name, riccati, None))
-        self.simulator = Simulator(problem, self.law)
+        if group.sampled:  # as compare_sampled builds it (no Riccati solution handed over)
+            from ..sampled import SampledSimulator
+            self.law = make_problem_law(name, problem)
+            self.simulator = SampledSimulator(problem, self.law)
+        else:
+            from ..simulate import Simulator
+            self.law = make_problem_law(name, problem, **shared_arguments(name, group.riccati, None))
+            self.simulator = Simulator(problem, self.law)
         self.hybrid = isinstance(self.law, HybridLaw)
         self._residue = None
-        self.fingerprint = self._fingerprint()  # before any evaluation (it changes a serialisation)
+        # before any evaluation (it changes a serialisation)
+        self.fingerprint = self._fingerprint() if fingerprint else None
 
     def _fingerprint(self):
         """SHA-256 of the law's serialised Functions, observer start and parameters."""
@@ -129,6 +137,7 @@ class _Group:
     def __init__(self, problem, task):
         self.problem = problem
         self.solver = task["solver"]
+        self.sampled = problem.simulation["integrator"] == "fixed"
         self.laws = {name: _LawSlot(name) for name in task["laws"]}
         self._riccati = self._collocation = None
         self._targets = {}
@@ -149,22 +158,33 @@ class _Group:
             self._riccati = solve_riccati(self.problem)
         return self._riccati
 
+    @functools.cached_property
+    def optimum_problem(self):
+        """The problem the optimum solves: the group problem, or for a sampled-data problem
+        its segment ``[t0, simulation.optimum_until]`` (as ``compare`` solves it)."""
+        if not self.sampled:
+            return self.problem
+        from ..compare_sampled import segment_problem
+        return segment_problem(self.problem)
+
+    @functools.cached_property
+    def settings(self):
+        from ..presets import resolve_settings
+        return resolve_settings(self.optimum_problem, self.solver)
+
     @property
     def collocation(self):
         if self._collocation is None:
             from ..optimal import Collocation
             from ..optimal.collocation import check_memory
-            from ..presets import resolve_settings
-            settings = resolve_settings(self.problem, self.solver)
-            N = self.problem.grid.size - 1 if self.problem.grid is not None else settings.N
-            check_memory(self.problem, settings.degree, N)
-            self._collocation = Collocation(self.problem, settings)
+            p, settings = self.optimum_problem, self.settings
+            check_memory(p, settings.degree, p.grid.size - 1 if p.grid is not None else settings.N)
+            self._collocation = Collocation(p, settings)
         return self._collocation
 
     def fast_optimum(self, checks):
         """Whether the cached NLP gives :func:`solve_optimal`'s answer (no refinement, no checks)."""
-        from ..presets import resolve_settings
-        return not checks and not resolve_settings(self.problem, self.solver).refine
+        return not checks and not self.settings.refine
 
 
 def _group(task, point):
@@ -245,11 +265,11 @@ def _run_chunk(task):
             group = _group(task, point)
             problem = _at_x0(group.problem, point["x0"])
         except Exception as exc:  # noqa: BLE001 - one point's failure is its row's status
-            _fail(row, task, f"{type(exc).__name__}: {exc}")
+            _fail(row, task, _why(exc))
             rows.append(row)
             continue
-        if problem.simulation["integrator"] == "fixed":
-            arrays.update(_sampled_point(row, group.problem, point, task))
+        if group.sampled:
+            arrays.update(_sampled_point(row, group, problem, point, task))
             rows.append(row)
             continue
         cost = None
@@ -285,7 +305,7 @@ def _optimum(group, problem, task, previous):
                 return sol, previous[0]
         return coll.solve(x0=problem.x0), -1
     except Exception as exc:  # noqa: BLE001
-        return f"optimal: {type(exc).__name__}: {' '.join(str(exc).split())}", -1
+        return f"optimal: {_why(exc)}", -1
 
 
 def _optimal_row(row, sol, warm):
@@ -319,7 +339,7 @@ def _law_row(row, name, group, problem, cost, task):
         m = law_metrics(traj, E, cost, group.target(traj.t), built.law)
     except Exception as exc:  # noqa: BLE001
         row[f"{name}.status"] = "error"
-        row["error"] = row["error"] or f"{name}: {type(exc).__name__}: {' '.join(str(exc).split())}"
+        row["error"] = row["error"] or f"{name}: {_why(exc)}"
         return None
     status, when, _ = run_status(traj)
     row.update({f"{name}.status": status, f"{name}.status_time": np.nan if when is None else when,
@@ -330,27 +350,24 @@ def _law_row(row, name, group, problem, cost, task):
     return traj
 
 
-def _sampled_point(row, base, point, task):
+def _sampled_point(row, group, problem, point, task):
     """A sampled-data point, as ``compare`` measures it (:func:`~ocp_chained.compare_sampled.compare_sampled`
-    without its sample-time study): the optimum on ``[t0, optimum_until]`` (cold), each law
-    over the horizon by the fixed-step simulator; the trajectories if kept."""
-    from ..compare_sampled import sampled_metrics, segment_problem, worst_tracking_error
-    from ..laws import make_problem_law
+    without its sample-time study): the optimum on ``[t0, optimum_until]`` (cold, on the
+    group's NLP of the segment), each law over the horizon by the group's fixed-step
+    simulator; the trajectories if kept."""
+    from ..compare_sampled import sampled_metrics, worst_tracking_error
     from ..optimal import solve_optimal
-    from ..sampled import SampledSimulator
     arrays = {}
-    try:  # the point's problem with its initial state in the data too (the segment is re-derived)
-        problem = base.with_initial(point["initial"]) if point["initial"] else base
-    except Exception as exc:  # noqa: BLE001
-        _fail(row, task, f"{type(exc).__name__}: {exc}")
-        return arrays
     cost = None
     if task["optimum"]:
         try:
-            sol = solve_optimal(segment_problem(problem), solver=task["solver"], convergence=task["checks"])
+            if group.fast_optimum(task["checks"]):
+                sol = group.collocation.solve(x0=problem.x0)
+            else:
+                sol = solve_optimal(_at_x0(group.optimum_problem, problem.x0), solver=task["solver"],
+                                    convergence=task["checks"])
         except Exception as exc:  # noqa: BLE001
-            sol = f"optimal: {type(exc).__name__}: {' '.join(str(exc).split())}"
-            row["error"] = sol
+            sol = row["error"] = f"optimal: {_why(exc)}"
         _optimal_row(row, sol, -1)
         if not isinstance(sol, str):
             cost = sol.cost
@@ -359,13 +376,13 @@ def _sampled_point(row, base, point, task):
     for name in task["laws"]:
         row.update({f"{name}.{f}": np.nan for f in SAMPLED_LAW_FIELDS})
         try:
-            traj = SampledSimulator(problem, make_problem_law(name, problem)).run()
+            traj = group.laws[name].get(group, problem).simulator.run(x0=problem.x0)
             m = sampled_metrics(problem, traj, cost)
         except Exception as exc:  # noqa: BLE001
             row[f"{name}.status"] = "error"
-            row["error"] = row["error"] or f"{name}: {type(exc).__name__}: {' '.join(str(exc).split())}"
+            row["error"] = row["error"] or f"{name}: {_why(exc)}"
             continue
-        final = problem.state_target(traj.t[-1:])[0]
+        final = group.target(traj.t[-1:])[0]
         row.update({f"{name}.status": m["status"], f"{name}.status_time": _number(m["diverged_at"]),
                     f"{name}.cost": _number(m["cost"]), f"{name}.segment_cost": _number(m["segment_cost"]),
                     f"{name}.gap": _number(m["gap"]),
@@ -375,6 +392,11 @@ def _sampled_point(row, base, point, task):
         if task["keep_trajectories"]:
             arrays.update(_arrays(point["point"], name, traj))
     return arrays
+
+
+def _why(exc):
+    """An exception as one line: ``Type: message``."""
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
 
 
 def _number(value):
