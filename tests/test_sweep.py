@@ -148,7 +148,7 @@ def test_parameter_sweep_of_hybrid_laws_equals_compare(tmp_path):
 def test_a_failed_warm_start_is_retried_cold(monkeypatch):
     """In a worker (here in-process): a warm solve that does not converge is redone cold."""
     from ocp_chained.optimal import Collocation
-    from ocp_chained.sweep import LAW_POINTS, _task, runner
+    from ocp_chained.sweep import _task, runner, task_settings
     from ocp_chained.sweep.spec import make_grid
 
     solve, calls = Collocation.solve, []
@@ -165,9 +165,7 @@ def test_a_failed_warm_start_is_retried_cold(monkeypatch):
     problem = oc.load_problem("car_tracking", CAR)
     grid = make_grid({"boundary.x0[0]": "[-3, -2.5, -2]"})
     x0s = np.array([problem.with_overrides({"boundary.x0": [v, -1, np.pi, 0]}).x0 for v in (-3, -2.5, -2)])
-    settings = {"problem": {"data": problem.source_data, "name": problem.name, "source": problem.source},
-                "laws": [], "optimum": True, "solver": "default", "checks": False, "n_points": LAW_POINTS,
-                "keep_trajectories": False, "allow_modules": False, "sampled": False}
+    settings = task_settings(problem, [], True, "default", False, False)
     rows = runner.run_chunk(_task(settings, grid, 0, 3, x0s, problem))["rows"]
     assert calls == [False, True, False, True, False]  # cold; warm fails, cold; warm fails, cold
     assert [r["optimal.warm_start"] for r in rows] == [-1, -1, -1]

@@ -12,14 +12,11 @@ import pytest
 import ocp_chained as oc
 from ocp_chained.cli import build_parser, main, parse_sets
 from ocp_chained.report.sweep import read_sweep, reproduce_command, sweep_report
+from ocp_chained.sweep.runner import LAW_FIELDS, OPTIMAL_FIELDS as OPT_FIELDS  # the engine's columns
 
 import browser
 from helpers import HTMLTags
 
-LAW_FIELDS = ["status", "status_time", "cost", "gap", "residue_l2", "residue_max", "final_error",
-              "rate", "peak_input"]
-OPT_FIELDS = ["status", "cost", "iterations", "warm_start", "mesh_error", "hamiltonian_spread",
-              "stationarity_max", "costate_residual_max", "solve_time_s"]
 SECTIONS = ["summary", "laws", "figures", "worst", "notes"]
 CAR = json.loads(oc.load_problem("car_tracking").to_json())
 

@@ -145,7 +145,6 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
     from ..laws import applicable_laws, check_problem_laws, law_factory
     from ..presets import load_preset
     from ..problem import Problem, load_problem
-    from ..plugins import modules_allowed
     from .executors import make_executor
     from .progress import Progress, check_mode
 
@@ -204,11 +203,7 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
         chunks = [k for k in range(math.ceil(n / size)) if k not in done]
         finished = n - sum(min(size, n - k * size) for k in chunks)
         bar = Progress(n, finished, progress)
-        spec = {"data": problem.source_data, "name": problem.name, "source": problem.source}
-        settings = {"problem": spec, "laws": names, "optimum": bool(optimum), "solver": meta["solver"],
-                    "checks": bool(checks), "n_points": LAW_POINTS, "keep_trajectories": bool(keep_trajectories),
-                    "allow_modules": modules_allowed(),  # a model named by module path: the workers too
-                    "sampled": sampled}
+        settings = task_settings(problem, names, optimum, meta["solver"], checks, keep_trajectories)
         tasks = (_task(settings, grid, k, size, x0s, problem) for k in chunks)
         computed = 0
         try:
@@ -240,6 +235,16 @@ def _problem_file(problem):
     if problem.name in builtin_names("problems") and Path(problem.source) == builtin_path("problems", problem.name):
         return None
     return str(Path(problem.source).resolve())
+
+
+def task_settings(problem, laws, optimum, solver, checks, keep_trajectories):
+    """What every task of a sweep carries besides its points (:func:`~ocp_chained.sweep.runner.run_chunk`)."""
+    from ..plugins import modules_allowed
+    return {"problem": {"data": problem.source_data, "name": problem.name, "source": problem.source},
+            "laws": list(laws), "optimum": bool(optimum), "solver": solver, "checks": bool(checks),
+            "n_points": LAW_POINTS, "keep_trajectories": bool(keep_trajectories),
+            "allow_modules": modules_allowed(),  # a model named by module path: the workers too
+            "sampled": problem.simulation["integrator"] == "fixed"}
 
 
 def _task(settings, grid, chunk, size, x0s, problem):
