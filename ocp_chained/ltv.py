@@ -101,6 +101,17 @@ class TimeMatrix:
                              "of its second argument) has no symbolic form")
         return self._fn(t) if self.aux is None else self._fn(t, w)
 
+    def carried(self, t):
+        """``(w, w')``: the symbol of the auxiliary (reference) state and its ODE at the
+        symbol ``t``, for an integration that carries it (both empty without one)."""
+        nw = 0 if self.aux_rhs is None else self.aux_rhs.size1_in(1)
+        w = ca.SX.sym("w", nw)
+        return w, (self.aux_rhs(t, w) if nw else ca.SX(0, 1))
+
+    def carried_start(self, t):
+        """The auxiliary state at the time ``t``, to start such an integration (empty without one)."""
+        return np.zeros(0) if self.aux_rhs is None else np.asarray(self.aux(np.array([t]))).ravel()
+
     def __call__(self, t):
         """The matrix at the scalar time ``t`` (2-D array)."""
         if self._const is not None:
@@ -317,11 +328,10 @@ def _compiled_fundamental(A, n, lo, hi, rtol, atol):
     """``X' = A(t) X``, ``X(lo) = I`` by CVODES with ``A``'s reference state carried in the ODE
     and a checked quintic Hermite dense output (:class:`~ocp_chained.dense.CompiledFlow`)."""
     t, y = ca.SX.sym("t"), ca.SX.sym("y", n * n)
-    nw = 0 if A.aux_rhs is None else A.aux_rhs.size1_in(1)
-    w = ca.SX.sym("w", nw)
+    w, wdot = A.carried(t)
     XT = ca.reshape(y, n, n)  # column-major: y holds X row by row
-    ydot = ca.vertcat(ca.vec(ca.mtimes(XT, A.symbolic(t, w).T)), A.aux_rhs(t, w) if nw else ca.SX(0, 1))
-    y0 = np.r_[np.eye(n).ravel(), np.asarray(A.aux(np.array([lo]))).ravel() if nw else np.zeros(0)]
+    ydot = ca.vertcat(ca.vec(ca.mtimes(XT, A.symbolic(t, w).T)), wdot)
+    y0 = np.r_[np.eye(n).ravel(), A.carried_start(lo)]
     dense = CompiledFlow(t, ca.vertcat(y, w), ydot, rtol, atol).solve(lo, hi - lo, y0, 10 * rtol,
                                                                         columns=slice(0, n * n))
     return dense.part(slice(0, n * n))

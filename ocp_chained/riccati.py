@@ -116,18 +116,17 @@ class _CompiledDRE:
 
     def __init__(self, rhs, rtol, atol):
         n, k = rhs.n, rhs.k
-        carrier = next((M for M in (rhs.A, rhs.B, rhs.Q, rhs.R) if M.aux is not None), None)
-        aux_rhs, self.aux = (None, None) if carrier is None else (carrier.aux_rhs, carrier.aux)
-        nw = 0 if aux_rhs is None else aux_rhs.size1_in(1)
-        t, w, p = ca.SX.sym("t"), ca.SX.sym("w", nw), ca.SX.sym("p", k)
+        # the matrix that carries the reference state (any of them: they share it), else A
+        self._carrier = next((M for M in (rhs.A, rhs.B, rhs.Q, rhs.R) if M.aux is not None), rhs.A)
+        t, p = ca.SX.sym("t"), ca.SX.sym("p", k)
+        w, wdot = self._carrier.carried(t)
         P = ca.SX.zeros(n, n)
         for j, (r, c) in enumerate(zip(*rhs.iu)):
             P[r, c] = P[c, r] = p[j]
         A, B, M, R = (X.symbolic(t, w) for X in (rhs.A, rhs.B, rhs.Q, rhs.R))
         F = -(P @ A + A.T @ P - P @ B @ ca.solve(R, B.T) @ P + M)
         f = ca.vertcat(*[F[r, c] for r, c in zip(*rhs.iu)])
-        wdot = ca.SX(0, 1) if aux_rhs is None else aux_rhs(t, w)
-        self.k, self.nw = k, nw
+        self.k, self.nw = k, w.numel()
         self._flow = CompiledFlow(t, ca.vertcat(p, w), ca.vertcat(f, wdot), rtol, atol, backward=True)
 
     @property
@@ -136,8 +135,8 @@ class _CompiledDRE:
 
     def sweep(self, t_hi, t_lo, p_hi, span):
         """Integrate from ``P(t_hi)`` (upper triangle ``p_hi``) down to ``t_lo``; dense output."""
-        w_hi = np.zeros(0) if self.aux is None else np.asarray(self.aux(np.array([t_hi]))).ravel()
-        dense = self._flow.solve(t_hi, t_hi - t_lo, np.r_[p_hi, w_hi], DENSE_TOL, columns=slice(0, self.k))
+        dense = self._flow.solve(t_hi, t_hi - t_lo, np.r_[p_hi, self._carrier.carried_start(t_hi)], DENSE_TOL,
+                                 columns=slice(0, self.k))
         self._check_reference(dense.times, dense.y, span)
         return dense.part(slice(0, self.k))  # P only (the reference has served)
 
@@ -145,7 +144,7 @@ class _CompiledDRE:
         """The reference state integrated backward with P must be the forward one."""
         if self.nw == 0:
             return
-        forward = np.asarray(self.aux(times))
+        forward = np.asarray(self._carrier.aux(times))
         err = np.abs(Y[:, self.k:] - forward).max() / max(1.0, np.abs(forward).max())
         if not err <= REFERENCE_TOL:
             raise RuntimeError(f"Riccati integration on [{span[0]:g}, {span[1]:g}]: the reference state "
