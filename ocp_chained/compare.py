@@ -20,7 +20,7 @@ from .laws import HybridLaw, Workspace, applicable_laws, make_problem_law, share
 from .models.uncertain import uncertainty_violations
 from .optimal import solve_optimal
 from .parallel import forked
-from .riccati import solve_riccati
+from .riccati import problem_riccati
 from .simulate import Simulator, Trajectory
 
 __all__ = ["Comparison", "LawResult", "compare", "run_status", "undefined_law", "uncertainty_warnings",
@@ -231,7 +231,7 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
         ric = riccati
         if ric is None:
             say("Riccati equation of the nominal linear error system")
-            ric = solve_riccati(problem)
+            ric = problem_riccati(problem)  # (the solver's terminal weight, if any, shares it)
         times["riccati_s"] = time.perf_counter() - t0
         workspace = Workspace()  # the P2 spline and observers, built once for all the laws
         built = [make_problem_law(name, problem, **shared_arguments(name, ric, workspace)) for name in names]

@@ -33,7 +33,7 @@ from .ltv import TimeMatrix, nominal_system, split_applies, split_weights
 from .problem import ProblemError
 
 __all__ = ["solve_riccati", "solve_dre", "solve_periodic_dre", "solve_are", "DRESolution",
-           "ChainedRiccati", "terminal_weight"]
+           "ChainedRiccati", "terminal_weight", "problem_riccati"]
 
 METHOD, RTOL, ATOL = "auto", 1e-12, 1e-14
 DENSE_TOL = 1e-10  # relative accuracy asked of P(t) between the compiled integrator's grid points
@@ -485,15 +485,24 @@ def solve_riccati(problem, *, horizon="infinite", period=None, horizon_factor=3.
     return sol
 
 
+def problem_riccati(problem):
+    """:func:`solve_riccati` of ``problem`` with the default settings, solved once per problem
+    (kept on it: a problem is not changed after loading, and the solution does not depend on
+    the initial state, so :meth:`~ocp_chained.Problem.with_initial` copies share it)."""
+    if "_riccati" not in problem.__dict__:
+        problem._riccati = solve_riccati(problem)
+    return problem._riccati
+
+
 def terminal_weight(problem):
     """The terminal weight ``S`` of a problem as an array, or ``None`` without terminal cost.
 
     For ``cost.terminal = "riccati"`` it is ``P(tf)`` of the infinite-horizon Riccati
-    solution of the nominal linear error system (:func:`solve_riccati`), so that
+    solution of the nominal linear error system (:func:`problem_riccati`), so that
     ``1/2 x(tf)' S x(tf)`` approximates the cost beyond the horizon.
     """
-    if problem.terminal == "riccati":  # solved once per problem (a problem is not changed after loading)
+    if problem.terminal == "riccati":
         if "_riccati_terminal" not in problem.__dict__:
-            problem._riccati_terminal = np.asarray(solve_riccati(problem).P(problem.tf))
+            problem._riccati_terminal = np.asarray(problem_riccati(problem).P(problem.tf))
         return problem._riccati_terminal
     return problem.S

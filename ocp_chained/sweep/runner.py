@@ -154,8 +154,8 @@ class _Group:
     @property
     def riccati(self):
         if self._riccati is None:
-            from ..riccati import solve_riccati
-            self._riccati = solve_riccati(self.problem)
+            from ..riccati import problem_riccati
+            self._riccati = problem_riccati(self.problem)
         return self._riccati
 
     @functools.cached_property
