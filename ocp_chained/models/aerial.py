@@ -116,8 +116,12 @@ def chart_violation(kind, q):
     if not bad:
         return None
     names = " and ".join(f"{_ANGLE[k]} = {q[k]:.6g}" for k in bad)
-    return (f"{names} lies on the singular set of the {_vehicle(kind)} chained-form chart "
-            f"|{_ANGLE[i]}|, |{_ANGLE[j]}| < pi/2")
+    return f"{names} lies on the singular set of the {_vehicle(kind)} chained-form chart {_chart_text(kind)}"
+
+
+def _chart_text(kind):
+    i, j = VEHICLES[kind][1]
+    return f"|{_ANGLE[i]}|, |{_ANGLE[j]}| < pi/2"
 
 
 def get_transform(kind):
@@ -153,7 +157,7 @@ def _kinematic_transform(kind, q, nu):
         input_inv=ca.Function("input_inv", [q, u], [ca.solve(E, u)], ["xp", "u"], ["w"]),
         chart=ca.Function("chart", [q], [ca.fmin(math.pi / 2 - ca.fabs(q[i]), math.pi / 2 - ca.fabs(q[j]))],
                           ["xp"], ["margin"]),
-        chart_text=f"|{_ANGLE[i]}|, |{_ANGLE[j]}| < pi/2")
+        chart_text=_chart_text(kind))
 
 
 def _kinematic_model(kind, inputs):
