@@ -20,11 +20,12 @@ FIRST_GRID, MAX_GRID = 1025, (1 << 19) + 1
 POINTS_PER_TIME = 32  # where a first grid starts on a long span (then refined by measurement)
 
 
-def cvodes_options(rtol, atol):
-    """CVODES settings of these integrations: Adams-Moulton (smooth, non-stiff data), Newton
-    with the exact Jacobian, no step limit to speak of, failures reported as exceptions only
-    (no solver chatter on stderr)."""
-    return {"reltol": rtol, "abstol": atol, "max_num_steps": 10_000_000, "linear_multistep_method": "adams",
+def cvodes_options(rtol, atol, max_num_steps=10_000_000, adams=True):
+    """CVODES settings of the compiled integrations: Adams-Moulton (smooth, non-stiff data;
+    ``adams=False``: CVODES' BDF), Newton with the exact Jacobian, by default no step limit
+    to speak of, failures reported as exceptions only (no solver chatter on stderr)."""
+    return {"reltol": rtol, "abstol": atol, "max_num_steps": max_num_steps,
+            **({"linear_multistep_method": "adams"} if adams else {}),
             "disable_internal_warnings": True, "show_eval_warnings": False}
 
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .dense import cvodes_options
 from .laws.hybrid import HybridLaw
 from .riccati import terminal_weight
 
@@ -150,8 +151,7 @@ class Simulator:
         self._outputs = self._loops.get(None, (None, None))[1]
         self._integrators = {}
         # CVODES settings of every integrator (a failure becomes a status, not warnings)
-        self._cvodes = {"reltol": self.rtol, "abstol": self.atol, "max_num_steps": 200000,
-                        "show_eval_warnings": False, "disable_internal_warnings": True}
+        self._cvodes = cvodes_options(self.rtol, self.atol, max_num_steps=200000, adams=False)  # BDF: laws may be stiff
         # events located by the integration: a hybrid mode's guard g <= 0 (the switch) and the
         # law's singular surface (the stop); (t, s) -> [guard, surface], 0 where absent
         guards = law.guards if isinstance(law, HybridLaw) else {}
@@ -195,8 +195,7 @@ class Simulator:
     def _event(self, mode, guarded, t, S):
         """Per row of ``S`` at times ``t``: ``"guard"`` (``g <= 0``), ``"singular"`` (the
         surface crossed from the initial side) or ``None``."""
-        fn = self._events[mode] if t.size == 1 else self._events[mode].map(t.size)
-        E = np.array(fn(t.reshape(1, -1), S.T))
+        E = np.array(self._events[mode](t.reshape(1, -1), S.T))  # (CasADi evaluates column by column)
         out = np.full(t.size, None, dtype=object)
         if self.law.singular is not None:
             out[~(E[1] * self._side > 0)] = "singular"
