@@ -18,14 +18,10 @@ import casadi as ca
 import numpy as np
 
 from ..laws.base import Observer
+from ..ltv import gauss_legendre
 from ..models.chained import subsystems
 
 N_GAUSS = 24  # nodes of each Gauss-Legendre rule; exact to round-off for these smooth mu
-
-
-def _gauss(n):
-    xi, w = np.polynomial.legendre.leggauss(n)
-    return (xi + 1) / 2, w / 2  # on [0, 1]
 
 
 def mu_expression(problem, t):
@@ -41,7 +37,7 @@ def gain_expressions(problem, delta):
     n = problem.nx
     m = n - 1
     t = ca.SX.sym("t")
-    nodes, weights = _gauss(N_GAUSS)
+    nodes, weights = gauss_legendre(N_GAUSS)
     mu_fun = ca.Function("mu", [t], [mu_expression(problem, t)])
     s_vals = t - delta + delta * nodes  # outer nodes s_k in [t - delta, t]
     mu_nodes = mu_fun.map(N_GAUSS)  # mu at the inner nodes of one s_k, in one call
