@@ -159,7 +159,10 @@ def test_terminal_weight_is_solved_once_per_problem(monkeypatch):
     monkeypatch.setattr(ric, "solve_riccati", lambda *a, **k: calls.append(1) or real(*a, **k))
     S1, S2 = ric.terminal_weight(p), ric.terminal_weight(p)
     assert len(calls) == 1 and S1 is S2
-    np.testing.assert_allclose(S1, real(p).P(p.tf), rtol=1e-12)
+    ric.problem_riccati(p)
+    assert len(calls) == 1  # the laws' Riccati solution is the same one
+    lsoda = real(p, method="LSODA").P(p.tf)  # an independent integration
+    assert np.abs(S1 - lsoda).max() <= 1e-9 * np.abs(lsoda).max()
 
 
 def test_mesh_independent_parts_are_built_once_per_problem():
@@ -171,11 +174,17 @@ def test_mesh_independent_parts_are_built_once_per_problem():
     fresh = Collocation(fresh_problem, resolve_settings(fresh_problem, "default", N=80))
     assert a._interval_function() is b._interval_function()
     assert fresh._interval_function() is not b._interval_function()
-    assert p.with_initial({"boundary.x0": [-1.5, -1.0, 3.0, 0.0]}).__dict__["_collocation_parts"] is \
-        p.__dict__["_collocation_parts"]  # a copy with another x0 shares them (x0 is an NLP parameter)
     sb, sf = b.solve(), fresh.solve()
     np.testing.assert_array_equal(sb.x, sf.x)
     assert sb.cost == sf.cost and sb.iterations == sf.iterations
+    # a copy with another x0 reuses them (x0 is an NLP parameter) and solves as a fresh problem does
+    moved = {"boundary.x0": [-1.5, -1.0, 3.0, 0.0]}
+    copy, reloaded = p.with_initial(moved), p.with_overrides(moved)
+    sc = Collocation(copy, resolve_settings(copy, "default", N=80))
+    assert sc._interval_function() is b._interval_function()
+    s1, s2 = sc.solve(), Collocation(reloaded, resolve_settings(reloaded, "default", N=80)).solve()
+    np.testing.assert_array_equal(s1.x, s2.x)
+    assert s1.cost == s2.cost != sb.cost
 
 
 def test_power_form_equals_the_hermite_form():

@@ -52,7 +52,10 @@ def imports(name, path, known):
     """``(target module, module_level)`` of every ``ocp_chained`` import in the file."""
     tree = ast.parse(path.read_text())
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    top = set(map(id, tree.body))
+    in_function = {id(inner) for node in ast.walk(tree)  # run when called, not at import
+                   if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
+                   for body in ([node.body] if isinstance(node, ast.Lambda) else node.body)
+                   for inner in ast.walk(body)}
     found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
@@ -66,8 +69,7 @@ def imports(name, path, known):
             targets = [a.name for a in node.names]
         else:
             continue
-        level = id(node) in top or any(id(node) in set(map(id, ast.walk(b))) for b in tree.body
-                                       if isinstance(b, (ast.If, ast.Try)))
+        level = id(node) not in in_function  # module level: top, if/try/with/class bodies
         found += [(t, level) for t in targets if t.startswith("ocp_chained") and t != "ocp_chained"]
     return found
 
