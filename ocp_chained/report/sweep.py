@@ -34,6 +34,7 @@ import numpy as np
 
 from ..io import ResultFolder
 from ..references import cited, format_reference
+from ..sweep.spec import lookup
 from ..sweep.store import PARTS
 from .figures import Figure
 from .html import CSS, _fmt, _table, figures_section
@@ -329,15 +330,6 @@ def read_sweep(sweep_dir):
 
 
 # -- reproducing a point -----------------------------------------------------------------------
-def _lookup(tree, dotted):
-    """The value at ``dotted`` in nested dicts, or ``None``."""
-    for part in dotted.split("."):
-        if not isinstance(tree, dict) or part not in tree:
-            return None
-        tree = tree[part]
-    return tree
-
-
 def _differences(base, data, prefix=""):
     """``(dotted key, value)`` of every leaf of ``data`` that ``base`` does not have equal."""
     for key, value in data.items():
@@ -406,9 +398,9 @@ def point_sets(data, i):
 def _base_vector(data, name):
     """The vector a swept component belongs to: the sweep's problem's, else the named file's
     as given (``model_x0`` is resolved into ``x0`` in ``problem_data``)."""
-    vector = _lookup(data.info["problem_data"], name)
+    vector = lookup(data.info["problem_data"], name)
     if vector is None and data.named is not None:
-        vector = _lookup(data.named[1], name)
+        vector = lookup(data.named[1], name)
     if not isinstance(vector, list):
         raise ValueError(f"no vector {name!r} in the sweep's problem to give the whole vector to --set")
     return vector

@@ -29,7 +29,8 @@ import numpy as np
 from ..expressions import constant
 from ..problem import INITIAL_KEYS as _PROBLEM_INITIAL_KEYS
 
-__all__ = ["Axis", "Grid", "MAX_POINTS", "INITIAL_KEYS", "parse_spec", "parse_key", "make_grid", "point_overrides"]
+__all__ = ["Axis", "Grid", "MAX_POINTS", "INITIAL_KEYS", "parse_spec", "parse_key", "make_grid", "point_overrides",
+           "lookup"]
 
 MAX_POINTS = 1_000_000
 """The most points a sweep may have (checked before any work)."""
@@ -314,12 +315,19 @@ def point_overrides(grid, point, source_data):
     return structural, initial
 
 
-def _lookup(data, dotted, key):
-    node = data
+def lookup(tree, dotted):
+    """The value at the dotted key ``dotted`` in nested dicts (problem data), or ``None``."""
     for part in dotted.split("."):
-        if not isinstance(node, dict) or part not in node:
-            raise ValueError(f"--over {key}: the problem has no list {dotted} to set a component of")
-        node = node[part]
+        if not isinstance(tree, dict) or part not in tree:
+            return None
+        tree = tree[part]
+    return tree
+
+
+def _lookup(data, dotted, key):
+    node = lookup(data, dotted)
+    if node is None:
+        raise ValueError(f"--over {key}: the problem has no list {dotted} to set a component of")
     if not isinstance(node, list):
         raise ValueError(f"--over {key}: {dotted} is not a list")
     return node
