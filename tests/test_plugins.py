@@ -132,5 +132,5 @@ def test_sweep_of_a_module_model_reaches_the_workers(plugin_dir, tmp_path):
     rows = (tmp_path / "s" / "sweep.csv").read_text().splitlines()
     header, values = rows[0].split(","), [r.split(",") for r in rows[1:]]
     assert len(values) == 2
-    for col in ("optimal.status", "computed_torque.status"):
-        assert [v[header.index(col)] for v in values] == (["optimal"] * 2 if col.startswith("optimal") else ["ok"] * 2)
+    assert [v[header.index("optimal.status")] for v in values] == ["optimal"] * 2
+    assert [v[header.index("computed_torque.status")] for v in values] == ["ok"] * 2

@@ -216,8 +216,10 @@ def test_three_keys_pair_projections(tmp_path):
     assert check_self_contained(page) == len(LAWS) + 1  # a projection figure per law, the histogram
     assert all(f"{law}: gap to the optimum over pairs of the 3 keys" in page for law in LAWS)
     assert "(3 pairs)" in page
-    for law in LAWS:
-        assert (tmp_path / "r" / f"figure{LAWS.index(law) + 1:02d}_sweep_pairs_{law}.png").stat().st_size > 5000
+    from matplotlib.image import imread
+    for law in LAWS:  # three panels, each with coloured points: many distinct colours
+        png = imread(tmp_path / "r" / f"figure{LAWS.index(law) + 1:02d}_sweep_pairs_{law}.png")
+        assert png.shape[1] > png.shape[0] > 400 and len(np.unique(png.reshape(-1, png.shape[2]), axis=0)) > 50
 
 
 def test_many_keys_show_the_first_pairs(tmp_path):
