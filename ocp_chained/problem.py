@@ -750,6 +750,16 @@ class Problem:
             return xm0
         return np.array(self.model.error_map(self.error)(xm0, self.reference.x0)).ravel()
 
+    def memo(self, key, build):
+        """``build()``, made once and kept on this problem under ``key``: for what the solver
+        layers derive from a problem alone (its Riccati solution, the collocation's SX parts).
+        A problem is not changed after loading; copies made by :meth:`with_initial` share
+        what was kept before them (it does not depend on the initial state)."""
+        kept = self.__dict__.setdefault("_memo", {})
+        if key not in kept:
+            kept[key] = build()
+        return kept[key]
+
     def with_initial(self, overrides):
         """This problem with another initial state, validated at the cost of that alone.
 

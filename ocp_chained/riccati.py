@@ -487,11 +487,8 @@ def solve_riccati(problem, *, horizon="infinite", period=None, horizon_factor=3.
 
 def problem_riccati(problem):
     """:func:`solve_riccati` of ``problem`` with the default settings, solved once per problem
-    (kept on it: a problem is not changed after loading, and the solution does not depend on
-    the initial state, so :meth:`~ocp_chained.Problem.with_initial` copies share it)."""
-    if "_riccati" not in problem.__dict__:
-        problem._riccati = solve_riccati(problem)
-    return problem._riccati
+    (:meth:`~ocp_chained.Problem.memo`: it does not depend on the initial state)."""
+    return problem.memo("riccati", lambda: solve_riccati(problem))
 
 
 def terminal_weight(problem):
@@ -502,7 +499,5 @@ def terminal_weight(problem):
     ``1/2 x(tf)' S x(tf)`` approximates the cost beyond the horizon.
     """
     if problem.terminal == "riccati":
-        if "_riccati_terminal" not in problem.__dict__:
-            problem._riccati_terminal = np.asarray(problem_riccati(problem).P(problem.tf))
-        return problem._riccati_terminal
+        return problem.memo("riccati terminal", lambda: np.asarray(problem_riccati(problem).P(problem.tf)))
     return problem.S

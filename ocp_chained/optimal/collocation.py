@@ -309,13 +309,8 @@ class Collocation:
         SX Functions of one interval (its constraints, cost and their derivatives, the mesh
         error estimate) do not depend on the mesh, so the NLPs of other meshes of the same
         problem (refinement rounds, the certificate's coarser levels, a sweep's points)
-        reuse them. (A problem is not changed after loading; copies made by
-        :meth:`~ocp_chained.Problem.with_initial` share its model and these parts.)"""
-        parts = self.problem.__dict__.setdefault("_collocation_parts", {})
-        key = (name, self.scheme.name, self.scheme.degree)
-        if key not in parts:
-            parts[key] = build()
-        return parts[key]
+        reuse them (:meth:`~ocp_chained.Problem.memo`)."""
+        return self.problem.memo(("collocation", name, self.scheme.name, self.scheme.degree), build)
 
     def _interval_function(self):
         """SX Function of one interval: (xs, w, t_k, h_k, xd) -> (defects [+ continuity], cost, path)."""
