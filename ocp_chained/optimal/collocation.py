@@ -88,6 +88,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..allocator import keep_freed_memory
 from ..presets import resolve_settings
 from ..riccati import terminal_weight
 from .derivatives import assembled_derivatives
@@ -281,6 +282,7 @@ class Collocation:
         self.derivatives = derivatives
         if derivatives == "assembled" and not expand:
             self._opts.update(assembled_derivatives(self, graph))
+        keep_freed_memory()  # Ipopt's per-iteration work space: no page faults (allocator.py)
         self._solver = ca.nlpsol("collocation", "ipopt", self._nlp, self._opts)
         self._solver_warm = None
         self._lam_T = self._terminal_costate()
