@@ -10,6 +10,9 @@ On ``car_tracking`` (its full horizon), medians of ``--repeats`` runs (memory: o
   warm starts (each point starts from the previous one of its chunk) against the same
   points with one point per chunk (``chunk_size=1``: every optimum starts cold, the NLP is
   still built once per worker); target ``cold / warm >= 3``.
+- ``start_study``: the same 100 points in this process on one NLP, without the sweep's
+  workers and files: started cold, from the previous point, and from each point's own
+  optimum, the bound of what any warm start could gain (see :func:`start_study`).
 - ``dask``/``local``: 200 optimum points (20 x 10) on a Dask LocalCluster against the local
   process pool, the same workers; target ``dask / local <= 1.5``.
 - ``memory``: the peak resident memory of a law-only sweep of 10 000 points (100 x 100)
@@ -78,6 +81,41 @@ def separate_solves(over):
             x0[0], x0[2] = a, b
             oc.solve_optimal(p.with_initial({"boundary.x0": x0.tolist()}))
     return time.perf_counter() - start
+
+
+def start_study(over):
+    """What any warm start could gain, in one process on one NLP (no sweep machinery):
+    ``{cold, neighbour, own}`` -> ``(seconds per point, mean Ipopt iterations)``, where
+    ``cold`` starts every point from the default guess, ``neighbour`` from the previous
+    point (the engine's warm start, along the grid's rows) and ``own`` from the point's own
+    optimum (found before): no warm start can do better than that one, so ``cold / own``
+    bounds the warm-start speed-up from above."""
+    import numpy as np
+
+    import ocp_chained as oc
+    from ocp_chained.optimal import Collocation
+    from ocp_chained.presets import resolve_settings
+    from ocp_chained.sweep.spec import parse_spec
+    p = oc.load_problem(PROBLEM)
+    coll = Collocation(p, resolve_settings(p, "default"))
+    axes = [np.asarray(parse_spec(k, v), dtype=float) for k, v in over.items()]
+    points = []
+    for a in axes[0]:
+        for b in axes[1]:
+            x0 = p.x0.copy()
+            x0[0], x0[2] = a, b
+            points.append(x0)
+    own = [coll.solve(x0=x0) for x0 in points]  # the optima (and a warm-up of the NLP)
+
+    def timed(starts):
+        its, start, previous = [], time.perf_counter(), None
+        for x0, own_sol in zip(points, own):
+            warm = {"cold": None, "neighbour": previous, "own": own_sol}[starts]
+            sol = coll.solve(x0=x0, warm_start=warm)
+            previous = sol if sol.converged else previous
+            its.append(sol.iterations)
+        return (time.perf_counter() - start) / len(points), float(np.mean(its))
+    return {name: timed(name) for name in ("cold", "neighbour", "own")}
 
 
 def _children():
@@ -166,6 +204,13 @@ def main(argv=None):
                      ">= 3", res["cold_over_warm"] >= 3))
         rows.append(("  mean Ipopt iterations per point: cold, warm",
                      f"{res['cold_iterations']:.1f}, {res['warm_iterations']:.1f}", "", True))
+        study = start_study(grid(10, 10))
+        res["start_study"] = {k: {"seconds_per_point": t, "iterations": i} for k, (t, i) in study.items()}
+        for name, what in (("neighbour", "the previous point"), ("own", "its own optimum (the bound)")):
+            ratio = study["cold"][0] / study[name][0]
+            rows.append((f"  one process, one NLP: cold / started at {what}",
+                         f"{1e3 * study['cold'][0]:.1f} / {1e3 * study[name][0]:.1f} ms = {ratio:.2f} "
+                         f"({study['cold'][1]:.1f} / {study[name][1]:.1f} its)", "", True))
         res["separate_100_s"] = separate_solves(grid(10, 10))
         res["separate_over_warm"] = res["separate_100_s"] / res["warm_100_s"]
         rows.append(("  the same points as separate cold solves (one process) / warm sweep",
