@@ -7,7 +7,8 @@ Each measurement runs in a fresh Python process (``python -m ocp_chained.cli ...
 command, a short script for the rest) with ``PYTHONPATH`` set to the checkout under test,
 so two checkouts are measured in the same process tree, alternately, run by run (the
 machine's load then affects both alike); the figures are medians over ``--repeat`` runs
-and the ratio is ``other / this``. ``--against`` takes a source tree (e.g. ``git worktree
+(the per-iteration exponent too: the median of the runs' fits, each run's listed in the
+JSON) and the ratio is ``other / this``. ``--against`` takes a source tree (e.g. ``git worktree
 add /tmp/prev HEAD~1`` or ``git archive``) of ocp_chained.
 """
 from __future__ import annotations
@@ -114,6 +115,26 @@ def measure(name, root, workdir):
     return _run_script(root, SCRIPTS[name], workdir)
 
 
+def _summary(runs):
+    """One figure of several runs: ``median_s`` and, per extra field, the median of its values
+    (element by element for a list; an ``exponent`` also keeps every run's value), or the
+    value itself when the runs agree on it (a cost, an iteration count)."""
+    out = {"median_s": statistics.median(r["seconds"] for r in runs)}
+    for key in runs[0]:
+        if key == "seconds":
+            continue
+        values = [r[key] for r in runs]
+        if isinstance(values[0], list):
+            out[key] = [statistics.median(v) for v in zip(*values)]
+        elif key == "exponent":
+            out[key], out["exponent_runs"] = statistics.median(values), values
+        elif all(v == values[0] for v in values):
+            out[key] = values[0]
+        else:
+            out[key] = statistics.median(values)
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -132,10 +153,7 @@ def main(argv=None):
             for _ in range(args.repeat):
                 for key, root in roots.items():  # interleaved: this, other, this, other, ...
                     runs[key].append(measure(name, root, work))
-            row = {}
-            for key, rs in runs.items():
-                row[key] = {"median_s": statistics.median(r["seconds"] for r in rs),
-                            **{k: v for k, v in rs[-1].items() if k != "seconds"}}
+            row = {key: _summary(rs) for key, rs in runs.items()}
             if "other" in row:
                 row["ratio_other_over_this"] = row["other"]["median_s"] / row["this"]["median_s"]
             results[name] = row
