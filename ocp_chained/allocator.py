@@ -23,7 +23,7 @@ from __future__ import annotations
 import ctypes
 import os
 
-__all__ = ["keep_freed_memory", "TRIM_THRESHOLD", "ENVIRONMENT_VARIABLE"]
+__all__ = ["keep_freed_memory", "on_glibc", "TRIM_THRESHOLD", "ENVIRONMENT_VARIABLE"]
 
 TRIM_THRESHOLD = 256 * 2**20
 """Bytes of free heap top glibc keeps before it gives memory back to the kernel."""
@@ -51,14 +51,18 @@ def keep_freed_memory():
     return _state["applied"]
 
 
+def on_glibc():
+    """Whether this process runs on glibc (the C library whose ``mallopt`` is set here)."""
+    try:
+        return (os.confstr("CS_GNU_LIBC_VERSION") or "").startswith("glibc")
+    except (ValueError, OSError, AttributeError):  # not a POSIX system that says
+        return False
+
+
 def _apply():
     if os.environ.get(ENVIRONMENT_VARIABLE, "1").strip().lower() in ("0", "no", "false", "off"):
         return False
-    try:
-        libc = os.confstr("CS_GNU_LIBC_VERSION") or ""
-    except (ValueError, OSError, AttributeError):  # not a POSIX system that says
-        libc = ""
-    if not libc.startswith("glibc"):
+    if not on_glibc():
         return False
     try:
         mallopt = ctypes.CDLL(None).mallopt

@@ -32,8 +32,8 @@ def _run(keep):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.skipif(not (os.confstr("CS_GNU_LIBC_VERSION") or "").startswith("glibc"), reason="glibc only")
-def test_a_repeated_solve_page_faults_nothing_when_freed_memory_is_kept():
+@pytest.mark.skipif(not allocator.on_glibc(), reason="glibc only")
+def test_kept_freed_memory_spares_a_repeated_solve_its_page_faults():
     kept, default = _run(True), _run(False)
     assert kept["applied"] and not default["applied"]
     # the default allocator maps and unmaps MUMPS's blocks: thousands of faults a solve
