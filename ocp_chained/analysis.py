@@ -154,8 +154,8 @@ def convergence_rate(t, x, floor=1e-10, window=(0.5, 1.0)):
     return float(-slope)
 
 
-
 trapezoid = getattr(np, "trapezoid", None) or np.trapz  # (NumPy < 2 names it trapz)
+
 
 def cumulative_trapezoid(y, t):
     """``int_t0^t y`` at every ``t`` by the trapezoidal rule, starting at 0 (the arithmetic of

@@ -161,6 +161,11 @@ def test_terminal_weight_is_solved_once_per_problem(monkeypatch):
     assert len(calls) == 1 and S1 is S2
     ric.problem_riccati(p)
     assert len(calls) == 1  # the laws' Riccati solution is the same one
+    integrations = []  # every Riccati integration, however it is reached
+    real_solver = ric._solver
+    monkeypatch.setattr(ric, "_solver", lambda *a, **k: integrations.append(1) or real_solver(*a, **k))
+    make_problem_law("sfso", p), make_problem_law("sfno", p)  # laws built without one handed over
+    assert integrations == []
     lsoda = real(p, method="LSODA").P(p.tf)  # an independent integration
     assert np.abs(S1 - lsoda).max() <= 1e-9 * np.abs(lsoda).max()
 

@@ -25,7 +25,7 @@ import numpy as np
 from ..ltv import split_applies
 from ..models.chained import subsystems
 from ..observers.ltv import ltv_observer
-from ..riccati import solve_riccati
+from ..riccati import problem_riccati
 from .base import FeedbackLaw, register_law
 
 GRID_STEP = 0.01  # spacing of the P2 samples behind the B-spline (error ~ h^4)
@@ -43,8 +43,8 @@ def riccati_spline(problem, riccati=None, step=GRID_STEP):
     ``P2`` is a cubic B-spline through samples of the Riccati solution on
     ``[t0, tf]`` (a little beyond, so the integrator may step past ``tf``).
     """
-    if riccati is None:
-        riccati = solve_riccati(problem)
+    if riccati is None:  # the problem's one Riccati solution
+        riccati = problem_riccati(problem)
     n = problem.nx
     span = problem.tf - problem.t0
     K = int(np.ceil(1.02 * span / step)) + 1
