@@ -2,9 +2,11 @@
 
 :func:`forked` evaluates zero-argument callables, spread over the cores this process may
 use: the workers are forked, so they share the callables' data without pickling it; only
-the results travel back (pickled). A worker that fails or dies leaves its pieces to the
-calling process, which evaluates them itself, so the results are the same either way (and
-the same as a serial run: each piece is computed by the same code from the same data).
+the results travel back (pickled). A piece that raises in a worker raises here, as a
+serial run would (the first in call order, with the pieces before it computed); a worker
+that dies, or a result that does not pickle, leaves its pieces to the calling process,
+which evaluates them itself, so the results are the same either way (and the same as a
+serial run: each piece is computed by the same code from the same data).
 Without ``os.fork`` (or with one worker) everything runs here, in order.
 """
 from __future__ import annotations

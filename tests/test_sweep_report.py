@@ -208,7 +208,11 @@ def test_zip_grid_gives_scatter_and_law_only_gives_costs(tmp_path):
     assert "--set model.params.n=4 " in reproduce_command(read_sweep(folder), 0, "sfso")
 
 
-def test_three_keys_pair_projections(tmp_path):
+def test_three_keys_pair_projections(tmp_path, monkeypatch):
+    from ocp_chained.report import sweep_figures
+    drawn = []  # every figure of the page, as drawn
+    real_png = sweep_figures._png
+    monkeypatch.setattr(sweep_figures, "_png", lambda fig: drawn.append(fig) or real_png(fig))
     over = [dict(X0, values=X0["values"][:3]), dict(X2, values=X2["values"][:3]),
             {"key": "horizon.tf", "spec": "[5, 6]", "values": [5.0, 6.0]}]
     folder = write_sweep(tmp_path / "s", over, LAWS, law_row(LAWS, lambda v, law: 0.03 * v[2], mixed_status))
@@ -216,10 +220,22 @@ def test_three_keys_pair_projections(tmp_path):
     assert check_self_contained(page) == len(LAWS) + 1  # a projection figure per law, the histogram
     assert all(f"{law}: gap to the optimum over pairs of the 3 keys" in page for law in LAWS)
     assert "(3 pairs)" in page
-    from matplotlib.image import imread
-    for law in LAWS:  # three panels, each with coloured points: many distinct colours
-        png = imread(tmp_path / "r" / f"figure{LAWS.index(law) + 1:02d}_sweep_pairs_{law}.png")
-        assert png.shape[1] > png.shape[0] > 400 and len(np.unique(png.reshape(-1, png.shape[2]), axis=0)) > 50
+    data = read_sweep(folder)
+    pairs = [fig for fig in drawn if "worst over the other keys" in fig._suptitle.get_text()]
+    assert [fig._suptitle.get_text().split(":")[0] for fig in pairs] == LAWS
+    labels = [axis.label for axis in data.axes]
+    for law, fig in zip(LAWS, pairs):
+        panels = [ax for ax in fig.axes if ax.get_visible() and ax.get_xlabel()]
+        assert [(ax.get_xlabel(), ax.get_ylabel()) for ax in panels] == \
+            [(labels[0], labels[1]), (labels[0], labels[2]), (labels[1], labels[2])]
+        ok = np.isfinite(data.measure(law))
+        assert ok.sum() > 0
+        for ax in panels:  # every ok point once, coloured by its gap, the worst drawn last
+            points = ax.collections[0]
+            assert len(points.get_offsets()) == ok.sum()
+            np.testing.assert_array_equal(np.sort(points.get_array()), np.sort(data.measure(law)[ok]))
+            assert np.all(np.diff(points.get_array()) >= 0)
+    assert any(np.isfinite(data.measure(law)).sum() < data.n for law in LAWS)  # some points not coloured
 
 
 def test_many_keys_show_the_first_pairs(tmp_path):

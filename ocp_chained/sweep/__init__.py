@@ -341,10 +341,11 @@ class Sweep:
     def n_points(self):
         return int(self.meta["n_points"])
 
-    def arrays(self):
-        """``sweep.npz`` as a dict of arrays (column name -> array)."""
+    def arrays(self, columns=None):
+        """``sweep.npz`` as a dict of arrays (column name -> array): every array, or those of
+        ``columns`` that it holds."""
         with np.load(self.path / SWEEP_NPZ) as data:
-            return {k: data[k] for k in data.files}
+            return {k: data[k] for k in (data.files if columns is None else columns) if k in data.files}
 
     def rows(self):
         """The rows of ``sweep.csv`` as dicts of strings, in point order (read lazily)."""
@@ -355,8 +356,7 @@ class Sweep:
         """A short summary: points, optimum statuses, per law the status counts and gaps."""
         m = self.meta
         wanted = ["optimal.status"] + [f"{law}.{f}" for law in m["laws"] for f in ("status", "gap")]
-        with np.load(self.path / SWEEP_NPZ) as data:  # (not the trajectories a sweep may keep)
-            a = {k: data[k] for k in wanted if k in data.files}
+        a = self.arrays(wanted)  # (not the trajectories a sweep may keep)
         lines = [f"{m['problem']}: sweep of {m['n_points']} points over "
                  + ", ".join(o["key"] for o in m["over"])
                  + f" ({m['combine']}); {self.computed} computed now in {self.elapsed:.1f} s"]
