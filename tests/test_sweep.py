@@ -349,4 +349,8 @@ def test_sampled_data_sweep_equals_the_sampled_comparison(tmp_path):
         assert a[f"{law}.peak_input"][i] == pytest.approx(max(m["peak_u"]), rel=1e-12)
         assert a[f"{law}.chattering"][i] == pytest.approx(m["chattering"], rel=1e-9)
         assert a[f"{law}.tracking_error_max"][i] == pytest.approx(worst_tracking_error(m), rel=1e-9)
+        traj = comp.laws[law].trajectory  # the field the sweep computes itself: |x(tf) - target(tf)|
+        final = np.linalg.norm(traj.x[-1] - p.state_target(traj.t[-1:])[0])
+        assert a[f"{law}.final_error"][i] == pytest.approx(final, rel=1e-9, abs=1e-15)
+        assert np.isnan(a[f"{law}.status_time"][i])  # ok: no divergence time
     assert a[f"{law}.cost"][1] != a[f"{law}.cost"][0]  # the initial state reached the simulation

@@ -268,10 +268,6 @@ def _run_chunk(task):
             _fail(row, task, _why(exc))
             rows.append(row)
             continue
-        if group.sampled:
-            arrays.update(_sampled_point(row, group, problem, point, task))
-            rows.append(row)
-            continue
         cost = None
         if task["optimum"]:
             sol, warm = _optimum(group, problem, task, previous)
@@ -284,7 +280,7 @@ def _run_chunk(task):
             elif isinstance(sol, str):
                 row["error"] = sol
         for name in task["laws"]:
-            traj = _law_row(row, name, group, problem, cost, task)
+            traj = (_sampled_law_row if group.sampled else _law_row)(row, name, group, problem, cost, task)
             if traj is not None and task["keep_trajectories"]:
                 arrays.update(_arrays(point["point"], name, traj))
         rows.append(row)
@@ -292,14 +288,16 @@ def _run_chunk(task):
 
 
 def _optimum(group, problem, task, previous):
-    """``(solution or error text, warm-start point or -1)``."""
+    """``(solution or error text, warm-start point or -1)``: the optimum of the point's problem
+    (of its segment on a sampled-data problem, always started cold there, as ``compare``
+    solves it)."""
     from ..optimal import solve_optimal
     try:
         if not group.fast_optimum(task["checks"]):
-            return solve_optimal(problem, solver=task["solver"], convergence=task["checks"],
-                                 indirect=task["checks"]), -1
+            return solve_optimal(_at_x0(group.optimum_problem, problem.x0), solver=task["solver"],
+                                 convergence=task["checks"], indirect=task["checks"] and not group.sampled), -1
         coll = group.collocation
-        if previous is not None and previous[1] is group:
+        if previous is not None and previous[1] is group and not group.sampled:
             sol = coll.solve(x0=problem.x0, warm_start=previous[2])
             if sol.converged:
                 return sol, previous[0]
@@ -350,48 +348,27 @@ def _law_row(row, name, group, problem, cost, task):
     return traj
 
 
-def _sampled_point(row, group, problem, point, task):
-    """A sampled-data point, as ``compare`` measures it (:func:`~ocp_chained.compare_sampled.compare_sampled`
-    without its sample-time study): the optimum on ``[t0, optimum_until]`` (cold, on the
-    group's NLP of the segment), each law over the horizon by the group's fixed-step
-    simulator; the trajectories if kept."""
+def _sampled_law_row(row, name, group, problem, cost, task):
+    """Fill ``NAME.*`` of a sampled-data point's row (as :func:`~ocp_chained.compare_sampled.compare_sampled`
+    measures the law, without its sample-time study: over the horizon by the group's
+    fixed-step simulator); the trajectory or None."""
     from ..compare_sampled import sampled_metrics, worst_tracking_error
-    from ..optimal import solve_optimal
-    arrays = {}
-    cost = None
-    if task["optimum"]:
-        try:
-            if group.fast_optimum(task["checks"]):
-                sol = group.collocation.solve(x0=problem.x0)
-            else:
-                sol = solve_optimal(_at_x0(group.optimum_problem, problem.x0), solver=task["solver"],
-                                    convergence=task["checks"])
-        except Exception as exc:  # noqa: BLE001
-            sol = row["error"] = f"optimal: {_why(exc)}"
-        _optimal_row(row, sol, -1)
-        if not isinstance(sol, str):
-            cost = sol.cost
-            if task["keep_trajectories"]:
-                arrays.update(_arrays(point["point"], "optimal", sol))
-    for name in task["laws"]:
-        row.update({f"{name}.{f}": np.nan for f in SAMPLED_LAW_FIELDS})
-        try:
-            traj = group.laws[name].get(group, problem).simulator.run(x0=problem.x0)
-            m = sampled_metrics(problem, traj, cost)
-        except Exception as exc:  # noqa: BLE001
-            row[f"{name}.status"] = "error"
-            row["error"] = row["error"] or f"{name}: {_why(exc)}"
-            continue
-        final = group.target(traj.t[-1:])[0]
-        row.update({f"{name}.status": m["status"], f"{name}.status_time": _number(m["diverged_at"]),
-                    f"{name}.cost": _number(m["cost"]), f"{name}.segment_cost": _number(m["segment_cost"]),
-                    f"{name}.gap": _number(m["gap"]),
-                    f"{name}.final_error": float(np.linalg.norm(traj.x[-1] - final)),
-                    f"{name}.peak_input": float(max(m["peak_u"])), f"{name}.chattering": m["chattering"],
-                    f"{name}.tracking_error_max": _number(worst_tracking_error(m))})
-        if task["keep_trajectories"]:
-            arrays.update(_arrays(point["point"], name, traj))
-    return arrays
+    row.update({f"{name}.{f}": np.nan for f in SAMPLED_LAW_FIELDS})
+    try:
+        traj = group.laws[name].get(group, problem).simulator.run(x0=problem.x0)
+        m = sampled_metrics(problem, traj, cost)
+    except Exception as exc:  # noqa: BLE001
+        row[f"{name}.status"] = "error"
+        row["error"] = row["error"] or f"{name}: {_why(exc)}"
+        return None
+    final = group.target(traj.t[-1:])[0]
+    row.update({f"{name}.status": m["status"], f"{name}.status_time": _number(m["diverged_at"]),
+                f"{name}.cost": _number(m["cost"]), f"{name}.segment_cost": _number(m["segment_cost"]),
+                f"{name}.gap": _number(m["gap"]),
+                f"{name}.final_error": float(np.linalg.norm(traj.x[-1] - final)),
+                f"{name}.peak_input": float(max(m["peak_u"])), f"{name}.chattering": m["chattering"],
+                f"{name}.tracking_error_max": _number(worst_tracking_error(m))})
+    return traj
 
 
 def _why(exc):
