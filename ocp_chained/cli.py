@@ -258,7 +258,7 @@ def cmd_report(args):
 
     def ucc():  # the page's UCC report: a third piece of work, in a worker of its own
         from .gramians import ucc_for_report
-        return None if problem.simulation["integrator"] == "fixed" else ucc_for_report(problem)
+        return None if problem.sampled_data else ucc_for_report(problem)
 
     with ResultFolder(args.out or ".", expected_bytes=REPORT_BYTES) as folder:  # checked and locked first
         comp, gramians = forked([lambda: _comparison(args, problem, alongside=[prepare]), ucc])

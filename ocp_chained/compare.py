@@ -212,7 +212,7 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
         A :class:`~ocp_chained.compare_sampled.SampledComparison` for a problem with
         ``[simulation] integrator = "fixed"`` (optimum on its first segment, no residue).
     """
-    if problem.simulation["integrator"] == "fixed":
+    if problem.sampled_data:
         if guess_law is not None:
             raise ValueError("--guess-law: not used for a sampled-data problem (the optimum is on one segment)")
         return compare_sampled(problem, laws, solver=solver, progress=progress, checks=checks, **solve_options)

@@ -750,6 +750,12 @@ class Problem:
             return xm0
         return np.array(self.model.error_map(self.error)(xm0, self.reference.x0)).ravel()
 
+    @property
+    def sampled_data(self):
+        """Whether the closed loop is the sampled-data one (``[simulation] integrator = "fixed"``:
+        fixed-step, zero-order hold; its comparison is :mod:`ocp_chained.compare_sampled`)."""
+        return self.simulation["integrator"] == "fixed"
+
     def memo(self, key, build):
         """``build()``, made once and kept on this problem under ``key``: for what the solver
         layers derive from a problem alone (its Riccati solution, the collocation's SX parts).

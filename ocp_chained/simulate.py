@@ -111,7 +111,7 @@ class Simulator:
         self.problem, self.law, self.coordinates = problem, law, coordinates
         self.rtol, self.atol = float(rtol), float(atol)
         self._sampled = None
-        if problem.simulation["integrator"] == "fixed":  # [simulation]: the sampled-data loop
+        if problem.sampled_data:  # [simulation]: the sampled-data loop
             from .sampled import SampledSimulator  # (it builds on Trajectory, defined here)
             self._sampled = SampledSimulator(problem, law)
             return

@@ -18,6 +18,7 @@ from ocp_chained.riccati import solve_riccati
 from ocp_chained.sweep import Sweep, sweep
 from ocp_chained.sweep.progress import Progress
 from ocp_chained.sweep.spec import make_grid, parse_spec, point_overrides
+from ocp_chained.sweep.store import PARTS, part_files
 
 TF = 8.0  # a short horizon keeps the acceptance sweep fast
 CAR = {"horizon.tf": TF}
@@ -249,16 +250,16 @@ def test_sigkill_then_resume_gives_the_same_rows(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "ocp_chained.cli", "sweep", *SWEEP_ARGS, "--out", str(killed)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.time() + 60
-    while len(list((killed / ".sweep-parts").glob("part-*.npz"))) < 3 and time.time() < deadline:
+    while len(part_files(killed / PARTS)) < 3 and time.time() < deadline:
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)  # the CLI and its pool, at once
     proc.wait()
-    done = len(list((killed / ".sweep-parts").glob("part-*.npz")))
+    done = len(part_files(killed / PARTS))
     assert 3 <= done < 12 and not (killed / "sweep.csv").exists()
     # its page: the rows of the chunks finished before the kill
     from ocp_chained.report.sweep import read_sweep, sweep_report
     assert sorted(read_sweep(killed).point.tolist()) == sorted(
-        p for part in (killed / ".sweep-parts").glob("part-*.npz") for p in np.load(part)["point"].tolist())
+        p for part in part_files(killed / PARTS) for p in np.load(part)["point"].tolist())
     page = sweep_report(killed, tmp_path / "partial_page").read_text()
     assert f"{2 * done} of 24" in page and "incomplete" in page
     # the unfinished folder: no rerun without --resume, no other sweep into it
@@ -286,7 +287,7 @@ def test_a_dead_local_worker_is_replaced_and_the_rows_are_complete(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "ocp_chained.cli", "sweep", *args, "--out", str(folder)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
-    while len(list((folder / ".sweep-parts").glob("part-*.npz"))) < 2 and time.time() < deadline:
+    while len(part_files(folder / PARTS)) < 2 and time.time() < deadline:
         time.sleep(0.05)
     def is_worker(child):
         try:

@@ -43,7 +43,7 @@ def report(comparison, out_dir, progress=None, timestamp=None, ucc=None):
     pathlib.Path
         The path of ``report.html``.
     """
-    if comparison.problem.simulation["integrator"] == "fixed":  # sampled-data laws: their own page
+    if comparison.problem.sampled_data:  # sampled-data laws: their own page
         return sampled_report(comparison, out_dir, progress, timestamp)
     say = progress or (lambda msg: None)
     comp = comparison

@@ -35,7 +35,7 @@ import numpy as np
 from ..io import ResultFolder
 from ..references import cited, format_reference
 from ..sweep.spec import lookup
-from ..sweep.store import PARTS
+from ..sweep.store import PARTS, part_files
 from .figures import Figure
 from .html import CSS, _fmt, _table, figures_section
 from .sweep_figures import (MAX_DRAWN, MAX_PAIRS, WITHIN, heat_map_figure, histogram_figure, line_figure,
@@ -301,7 +301,7 @@ def read_sweep(sweep_dir):
     path = sweep_dir / "sweep.npz"
     parts = [path]
     if not (info.get("complete") and path.is_file()):  # rows so far: the finished chunks (or a CSV)
-        parts = sorted((sweep_dir / PARTS).glob("part-*.npz"))
+        parts = part_files(sweep_dir / PARTS)
         path = parts[0] if parts else sweep_dir / "sweep.csv"
         if not path.is_file():
             raise ValueError(f"{str(sweep_dir)!r} holds no table yet: the sweep is not finished "

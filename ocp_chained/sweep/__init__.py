@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .runner import LAW_FIELDS, OPTIMAL_FIELDS, SAMPLED_LAW_FIELDS, run_chunk
+from .runner import OPTIMAL_FIELDS, law_fields, run_chunk
 from .spec import MAX_POINTS, make_grid, parse_key, point_overrides
 from .store import SWEEP_CSV, SWEEP_JSON, SWEEP_NPZ, SweepFolder
 
@@ -50,7 +50,7 @@ _DESCRIPTIONS = {
     "residue_max": "max_t |E(t)|^2",
     "final_error": "|x(tf) - target|",
     "rate": "fitted exponential convergence rate of |x| on the second half, 1/time",
-    "peak_input": "max_t |u(t)|",
+    "peak_input": "max_t |u(t)|, the Euclidean norm of the input vector",
     "error": "why a part of the point could not be computed (empty when everything ran)",
 }
 
@@ -66,7 +66,7 @@ _SAMPLED_DESCRIPTIONS = {
     "segment_cost": "the law's cost on the segment [t0, simulation.optimum_until] (empty when it diverged before)",
     "gap": "segment_cost / J* - 1, J* the optimum on the segment (empty without the optimum)",
     "final_error": "|x(tf) - target| of the error state at the end of the run",
-    "peak_input": "max |u| over every sample step",
+    "peak_input": "max over every sample step and every input j of |u_j| (the peak_u of compare's sampled table; not the Euclidean norm)",
     "chattering": "total variation of u per second, all inputs summed",
     "tracking_error_max": "largest residual |y - y_r| over the level segments of the output reference "
                           "(or max |e| in the sine's tracking window; empty without an output reference)",
@@ -150,7 +150,7 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
 
     if not isinstance(problem, Problem):
         problem = load_problem(problem)
-    sampled = problem.simulation["integrator"] == "fixed"
+    sampled = problem.sampled_data
     if sampled and optimum:
         from ..compare_sampled import segment_problem
         segment_problem(problem)  # "simulation.optimum_until: needed ..."
@@ -170,7 +170,7 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
         raise ValueError(f"--chunk-size: expected a whole number >= 1, got {chunk_size!r}")
     columns = (["point"] + grid.columns
                + ([f"optimal.{f}" for f in OPTIMAL_FIELDS] if optimum else [])
-               + [f"{name}.{f}" for name in names for f in (SAMPLED_LAW_FIELDS if sampled else LAW_FIELDS)]
+               + [f"{name}.{f}" for name in names for f in law_fields(sampled)]
                + ["error"])
     meta = {"kind": "ocp-chained sweep", "format": 1, "problem": problem.name,
             "problem_file": _problem_file(problem),
@@ -244,7 +244,7 @@ def task_settings(problem, laws, optimum, solver, checks, keep_trajectories):
             "laws": list(laws), "optimum": bool(optimum), "solver": solver, "checks": bool(checks),
             "n_points": LAW_POINTS, "keep_trajectories": bool(keep_trajectories),
             "allow_modules": modules_allowed(),  # a model named by module path: the workers too
-            "sampled": problem.simulation["integrator"] == "fixed"}
+            "sampled": problem.sampled_data}
 
 
 def _task(settings, grid, chunk, size, x0s, problem):

@@ -46,7 +46,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-__all__ = ["run_chunk", "prime", "watch_parent", "group_key", "LAW_FIELDS", "SAMPLED_LAW_FIELDS",
+__all__ = ["run_chunk", "prime", "watch_parent", "group_key", "law_fields", "LAW_FIELDS", "SAMPLED_LAW_FIELDS",
            "OPTIMAL_FIELDS", "MAX_GROUPS"]
 
 MAX_GROUPS = 8
@@ -60,6 +60,12 @@ SAMPLED_LAW_FIELDS = ("status", "status_time", "cost", "segment_cost", "gap", "f
                       "chattering", "tracking_error_max")
 """A sampled-data law's fields (``[simulation] integrator = "fixed"``), as ``compare`` measures it
 (:func:`~ocp_chained.compare_sampled.sampled_metrics`): no residue or rate there."""
+
+
+def law_fields(sampled):
+    """A law's fields on a sampled-data problem (:data:`SAMPLED_LAW_FIELDS`) or another one
+    (:data:`LAW_FIELDS`)."""
+    return SAMPLED_LAW_FIELDS if sampled else LAW_FIELDS
 
 _GROUPS = OrderedDict()
 _LOCK = threading.Lock()
@@ -137,7 +143,7 @@ class _Group:
     def __init__(self, problem, task):
         self.problem = problem
         self.solver = task["solver"]
-        self.sampled = problem.simulation["integrator"] == "fixed"
+        self.sampled = problem.sampled_data
         self.laws = {name: _LawSlot(name) for name in task["laws"]}
         self._riccati = self._collocation = None
         self._targets = {}
@@ -384,7 +390,7 @@ def _fail(row, task, message):
     """A point whose problem could not be built: every status ``error``."""
     if task["optimum"]:
         _optimal_row(row, None, -1)
-    fields = SAMPLED_LAW_FIELDS if task["sampled"] else LAW_FIELDS
+    fields = law_fields(task["sampled"])
     for name in task["laws"]:
         row.update({f"{name}.{f}": np.nan for f in fields})
         row[f"{name}.status"] = "error"

@@ -35,6 +35,16 @@ __all__ = ["SweepFolder", "IDENTITY", "SWEEP_JSON", "SWEEP_CSV", "SWEEP_NPZ"]
 
 SWEEP_JSON, SWEEP_CSV, SWEEP_NPZ = "sweep.json", "sweep.csv", "sweep.npz"
 PARTS = ".sweep-parts"
+
+
+def part_path(parts, chunk):
+    """The file of the finished chunk ``chunk`` in the parts folder ``parts``."""
+    return Path(parts) / f"part-{chunk:06d}.npz"
+
+
+def part_files(parts):
+    """The files of the finished chunks in the parts folder ``parts``, in chunk order."""
+    return sorted(Path(parts).glob("part-*.npz"))
 IDENTITY = ("problem", "problem_data", "over", "combine", "laws", "optimum", "solver", "checks",
             "chunk_size", "law_points", "keep_trajectories")
 """The ``sweep.json`` fields that make two runs the same sweep (``--resume`` checks them)."""
@@ -92,7 +102,7 @@ class SweepFolder:
 
     def done(self):
         """Indices of the chunks already written."""
-        return {int(p.stem.split("-")[1]) for p in self.parts.glob("part-*.npz")}
+        return {int(p.stem.split("-")[1]) for p in part_files(self.parts)}
 
     def start(self):
         """Write ``sweep.json`` (``complete: false``) before any point runs."""
@@ -101,7 +111,7 @@ class SweepFolder:
 
     def write_part(self, result, columns):
         """Write one chunk's rows (once: a chunk already written is skipped); True if written."""
-        path = self.parts / f"part-{result['chunk']:06d}.npz"
+        path = part_path(self.parts, result["chunk"])
         if path.exists():
             return False
         rows = result["rows"]
@@ -116,7 +126,7 @@ class SweepFolder:
         writer = csv.writer(text, lineterminator="\n")
         writer.writerow(columns)
         for chunk in sorted(self.done()):
-            with np.load(self.parts / f"part-{chunk:06d}.npz") as part:
+            with np.load(part_path(self.parts, chunk)) as part:
                 cols = [part[c] for c in columns]
                 for c, arr in zip(columns, cols):
                     table[c].append(arr)
