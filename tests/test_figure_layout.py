@@ -3,7 +3,8 @@
 The comparison page lays its figures out with fixed margins instead of ``tight_layout``
 (``report/figures.py``); this checks every figure that uses them, on the built-in problems
 whose figures differ in shape: the car (2 x 2 errors, a plane path), the PPR (six states,
-the mechanical figures) and the switching unicycle (its family's log figures).
+the mechanical figures), the switching unicycle (its family's log figures) and the
+sampled-data mass-spring-damper (its output figure).
 """
 import numpy as np
 import pytest
@@ -74,6 +75,16 @@ def test_switching_figures_keep_their_texts_inside(monkeypatch):
     comp = oc.compare(oc.load_problem("unicycle_switching"), checks=False, n_points=801, workers=1)
     laid = _laid_out(monkeypatch, lambda: switching_figures(comp))
     assert len(laid) >= 3
+    for fig in laid:
+        assert _problems(fig) == []
+
+
+def test_sampled_data_figures_keep_their_texts_inside(monkeypatch):
+    from ocp_chained.compare_sampled import compare_sampled
+    from ocp_chained.report.sampled import sampled_figures
+    comp = compare_sampled(oc.load_problem("msd_regulation"), sample_times=(), checks=False)
+    laid = _laid_out(monkeypatch, lambda: sampled_figures(comp))
+    assert len(laid) == 1  # its output figure (the page's multi-panel figures use tight_layout)
     for fig in laid:
         assert _problems(fig) == []
 
