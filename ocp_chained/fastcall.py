@@ -26,9 +26,12 @@ class FastFunction:
         sparse = [fn.name_in(i) for i in range(fn.n_in()) if not fn.sparsity_in(i).is_dense()]
         if sparse:
             raise ValueError(f"{fn.name()}: FastFunction takes dense inputs only (sparse: {sparse})")
-        ins = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
-        outs = fn.call(ins)
-        dense = ca.Function(fn.name() + "_dense", ins, [ca.densify(o) for o in outs])
+        if all(fn.sparsity_out(i).is_dense() for i in range(fn.n_out())):
+            dense = fn  # the buffer is then a few microseconds to make (the wrapper below 0.5 ms)
+        else:
+            ins = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
+            outs = fn.call(ins)
+            dense = ca.Function(fn.name() + "_dense", ins, [ca.densify(o) for o in outs])
         self.fn = fn
         self._shapes = [(fn.size1_out(i), fn.size2_out(i)) for i in range(fn.n_out())]
         self._args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
@@ -46,3 +49,9 @@ class FastFunction:
             buf[:] = np.ravel(a, order="F")
         self._eval()
         return tuple(r.reshape(shape, order="F").copy() for r, shape in zip(self._res, self._shapes))
+
+    def stats(self):
+        """The statistics of the last call, for a Function that keeps them (``nlpsol``:
+        iterations, return status); the buffer has its own memory, so ``fn.stats()`` does
+        not see its calls."""
+        return self._buffer.stats()

@@ -139,6 +139,10 @@ def test_pmp_functions_are_built_once_per_collocation():
     coll = Collocation(p, resolve_settings(p, N=20))
     check = coll._pmp
     coll.solve()
+    at_points, estimator = check._at_points, coll._estimator
+    mapped = dict(estimator._mapped)
     coll.solve(x0=[0.5, 0.5])
-    assert coll._pmp is check
-    assert isinstance(check._at_points, ca.Function)
+    assert coll._pmp is check and check._at_points is at_points
+    assert isinstance(at_points.fn, ca.Function) and at_points.fn.name() == "map60_H"
+    # the mesh error estimate: one map (through its buffer) per number of intervals, reused
+    assert list(mapped) == [20] and estimator._mapped == mapped

@@ -89,6 +89,7 @@ import casadi as ca
 import numpy as np
 
 from ..allocator import keep_freed_memory
+from ..fastcall import FastFunction
 from ..presets import resolve_settings
 from ..riccati import terminal_weight
 from .derivatives import assembled_derivatives
@@ -274,9 +275,12 @@ class Collocation:
         self._nw = nx * d + nu * d + (0 if sc.end_is_point else nx)
         self._ng = nx * d + (0 if sc.end_is_point else nx)
         # calc_lam_p off: the parameters' multipliers are not used (the costates come from the
-        # constraints' multipliers), and CasADi then builds no Lagrangian gradient in p (1 ms a build)
+        # constraints' multipliers). no_nlp_grad: nlpsol then makes no Lagrangian-gradient
+        # Function (a reverse sweep of the whole NLP graph, 2 ms of a 4 ms nlpsol at N = 200);
+        # only the calc_* recomputations after the solve call it, and none is on, so Ipopt's
+        # own multipliers are returned unchanged.
         self._opts = {**s.ipopt_options(verbose), "expand": bool(expand), "error_on_fail": False,
-                      "calc_lam_p": False}
+                      "calc_lam_p": False, "no_nlp_grad": True}
         graph = self._build_nlp()
         self._nlp = {k: graph[k] for k in ("x", "p", "f", "g")}
         self.derivatives = derivatives
@@ -285,6 +289,7 @@ class Collocation:
         keep_freed_memory()  # Ipopt's per-iteration work space: no page faults (allocator.py)
         self._solver = ca.nlpsol("collocation", "ipopt", self._nlp, self._opts)
         self._solver_warm = None
+        self._fast_solvers = {}  # nlpsol name -> its FastFunction (made at its first solve)
         self._lam_T = self._terminal_costate()
         self._pmp = PMPCheck(problem, N, d)
         self._estimator = self.problem_part("mesh_error", lambda: MeshErrorEstimator(problem, sc))
@@ -543,9 +548,14 @@ class Collocation:
             parts = self._default_guess(x0) if guess is None else self._guess_from(guess)
             args["x0"] = np.clip(self._pack(*parts, tf_guess), lbx, ubx)
         start = time.perf_counter()
-        res = solver(**args)
+        fast = self._fast_solvers.get(solver.name())
+        if fast is None:  # through a buffer: no DM conversions of the NLP-sized vectors
+            fast = self._fast_solvers[solver.name()] = FastFunction(solver)
+        out = fast(*(args.get(name, 0.0) for name in solver.name_in()))
+        res = {name: v.ravel() for name, v in zip(solver.name_out(), out)}
+        res["f"] = float(res["f"][0])
         solve_time = time.perf_counter() - start
-        stats = solver.stats()
+        stats = fast.stats()
         ipopt_status = str(stats.get("return_status", "unknown"))
         return self._solution(res, x0, ipopt_status, int(stats.get("iter_count", 0)), solve_time)
 
@@ -571,11 +581,10 @@ class Collocation:
     def _solution(self, res, x0, ipopt_status, iterations, solve_time):
         p, sc, N = self.problem, self.scheme, self.N
         d, nx = sc.degree, p.nx
-        w = np.asarray(res["x"]).ravel()
+        w = res["x"]
         tf = float(w[-1]) if p.free_time else p.tf
         self._set_times(tf)
-        lam_g = np.asarray(res["lam_g"]).ravel()
-        lam_x = np.asarray(res["lam_x"]).ravel()
+        lam_g, lam_x = res["lam_g"], res["lam_x"]
         xc, uc, xe = self._unpack(w)
         violation = _bound_violation(p, xc, uc, xe)
         if violation:  # Ipopt's last step may cross a bound by round-off: report the bounded point
@@ -602,7 +611,7 @@ class Collocation:
                 "uc": uc.reshape(N * d, p.nu), "xdc": self._xdc, "tm": self.mesh, "xm": x_mesh,
                 "um": np.vstack([u0, ue]), "xdm": self._xdm, "fixed": self._fixed,
                 "lam_x_states": lam_x[:N * self._nw].reshape(N, self._nw)[:, :nx * d].reshape(N, d, nx),
-                "cost": float(res["f"]), "dT": float(dT[0]) if p.free_time else None}
+                "cost": res["f"], "dT": float(dT[0]) if p.free_time else None}
         pmp, H = self._pmp.summary(sc, grid, lam_c, lam_mesh)
         estimate = max(float(errors.max()), violation / (1.0 + float(np.max(x_scale))))
         reason = ""
@@ -632,7 +641,7 @@ class Collocation:
                                          float(self.mesh[int(np.argmax(errors)) + 1])],
                       "bound_violation": violation, "intervals": errors}  # violation: before clipping
         return OptimalSolution(
-            problem=p.name, status=status, cost=float(res["f"]), t=t, x=x, u=u, lam=lam,
+            problem=p.name, status=status, cost=res["f"], t=t, x=x, u=u, lam=lam,
             iterations=iterations, build_time=self.build_time, solve_time=solve_time,
             mesh={"N": N, "degree": d, "scheme": sc.name}, mesh_points=self.mesh.copy(),
             x_mesh=x_mesh, lam_mesh=lam_mesh, pmp=pmp, hamiltonian=H,

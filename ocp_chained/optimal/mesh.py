@@ -39,6 +39,8 @@ import math
 import casadi as ca
 import numpy as np
 
+from ..fastcall import FastFunction
+
 __all__ = ["MeshErrorEstimator", "refine_mesh", "lagrange_basis", "MAX_SPLIT"]
 
 MAX_SPLIT = 10
@@ -80,6 +82,7 @@ class MeshErrorEstimator:
         self._fn = ca.Function("mesh_error", [X, U, tk, h, xd], [err], ["X", "U", "tk", "h", "xd"], ["e"])
         self._problem = problem
         self._q = q
+        self._mapped = {}  # number of intervals -> the map over them, through a buffer
 
     def sample_times(self, mesh):
         """Times at which the estimate evaluates the dynamics, shape ``(N, Q)``."""
@@ -114,8 +117,9 @@ class MeshErrorEstimator:
             XD = xd.T.reshape(p.nxd, self._q * N, order="F")
         else:
             XD = np.zeros((p.nxd, self._q * N))
-        E = self._fn.map(N)(Xcols, Ucols, mesh[:-1].reshape(1, -1), np.diff(mesh).reshape(1, -1), XD)
-        E = np.asarray(E).reshape(nx, N)
+        if N not in self._mapped:
+            self._mapped[N] = FastFunction(self._fn.map(N))
+        E = self._mapped[N](Xcols, Ucols, mesh[:-1], np.diff(mesh), XD)[0]
         return np.max(E / (1.0 + np.asarray(x_scale))[:, None], axis=0)
 
 

@@ -65,6 +65,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..fastcall import FastFunction
+
 __all__ = ["costates_from_multipliers", "PMPCheck"]
 
 _BOUND_TOL = 1e-6  # relative distance below which an input counts as on its bound
@@ -116,17 +118,18 @@ class PMPCheck:
         f = problem.dynamics(t, x, u, xd)
         H = problem.lagrange(t, x, u) + ca.dot(lam, f)
         fun = ca.Function("H", [t, x, u, lam, xd], [H, ca.gradient(H, u), ca.gradient(H, x)])
-        self._at_points = fun.map(N * degree)
-        self._at_mesh = fun.map(N + 1)
-        self._path = None if problem.path is None else problem.path.map(N * degree)
+        # through buffers: the numpy <-> DM conversions of a plain call were most of the time
+        self._at_points = FastFunction(fun.map(N * degree))
+        self._at_mesh = FastFunction(fun.map(N + 1))
+        self._path = None if problem.path is None else FastFunction(problem.path.map(N * degree))
         self.autonomous = not (ca.depends_on(f, t) or ca.depends_on(problem.lagrange(t, x, u), t)
                                or problem.uses_reference_state)
         self._problem = problem
 
     @staticmethod
     def _eval(fun, t, x, u, lam, xd):
-        H, Hu, Hx = fun(t.reshape(1, -1), x.T, u.T, lam.T, xd.T)
-        return np.asarray(H).ravel(), np.asarray(Hu).T, np.asarray(Hx).T
+        H, Hu, Hx = fun(t, x.T, u.T, lam.T, xd.T)
+        return H.ravel(), Hu.T, Hx.T
 
     def _constrained(self, grid, N, d):
         """Collocation points (N, d) on a constrained arc: an active state bound or path constraint."""
@@ -142,7 +145,7 @@ class PMPCheck:
                 np.any(np.isfinite(p.x_min) | np.isfinite(p.x_max))
         g = None
         if self._path is not None:
-            g = np.asarray(self._path(grid["tc"].reshape(1, -1), xc.T, grid["uc"].T)).T
+            g = self._path(grid["tc"], xc.T, grid["uc"].T)[0].T
             on |= np.any(g >= -_BOUND_TOL * (1.0 + np.abs(g).max()), axis=1)
         return on.reshape(N, d), g
 

@@ -146,7 +146,8 @@ def sample_time_figure(comp, colors):
     axes[1].set_title("Chattering vs sample time")
     for ax in axes:
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:  # (no line when every law diverged at every h)
+            ax.legend(fontsize=8)
     fig.tight_layout()
     return _png(fig)
 
