@@ -97,6 +97,57 @@ def test_buffered_law_call_equals_casadi(car):
             assert np.array_equal(law(t, x, xh, xd), np.asarray(law.fn(t, x, xh, xd)).ravel())
 
 
+def test_fast_function_dense_and_sparse_outputs():
+    """Dense outputs (the Function's own buffer) and sparse ones (a densifying wrapper): both
+    equal a plain CasADi call, densified."""
+    import casadi as ca
+    from ocp_chained.fastcall import FastFunction
+    x, y = ca.SX.sym("x", 3), ca.SX.sym("y", 2)
+    dense = ca.Function("dense", [x, y], [ca.sin(x) * y[0], ca.mtimes(x, y.T)])
+    sparse = ca.Function("sparse", [x, y], [ca.diag(x) * y[1], ca.jacobian(ca.sin(x), x)])
+    rng = np.random.default_rng(3)
+    for fn in (dense, sparse):
+        fast = FastFunction(fn)
+        for _ in range(3):
+            a, b = rng.normal(size=3), rng.normal(size=2)
+            got = fast(a, b)
+            want = [np.asarray(ca.densify(v)) for v in fn(a, b)]
+            assert len(got) == 2 and all(np.array_equal(g, w) for g, w in zip(got, want))
+    with pytest.raises(ValueError, match="dense inputs only"):
+        FastFunction(ca.Function("s_in", [ca.SX.sym("s", ca.Sparsity.diag(2))], [ca.SX(1)]))
+
+
+def test_buffered_nlp_solve_equals_a_plain_nlpsol_call():
+    """The collocation's Ipopt call through a buffer: the same primal-dual point and statistics
+    as CasADi's own call of the same nlpsol (its stats come from the buffer's memory)."""
+    from ocp_chained.optimal import Collocation
+    from ocp_chained.presets import resolve_settings
+    p = oc.load_problem("bryson_denham_bounded")  # state bounds: lam_x matters
+    coll = Collocation(p, resolve_settings(p, N=40))
+    seen = {}
+    plain = coll._solver
+
+    class Spy:  # the arguments of the buffered call, and CasADi's own call with them
+        def __init__(self, fn):
+            self.fn = fn
+
+        def __call__(self, *args):
+            seen["args"] = dict(zip(plain.name_in(), args))
+            seen["out"] = dict(zip(plain.name_out(), self.fn(*args)))
+            return tuple(seen["out"].values())
+
+        def stats(self):
+            return self.fn.stats()
+    coll.solve()
+    coll._fast_solvers["collocation"] = Spy(coll._fast_solvers["collocation"])
+    sol = coll.solve()
+    ref = plain(**{k: np.ravel(v) * np.ones(plain.nnz_in(k)) for k, v in seen["args"].items()})
+    for name in ("x", "f", "g", "lam_x", "lam_g"):
+        assert np.array_equal(seen["out"][name].ravel(), np.asarray(ref[name]).ravel()), name
+    assert sol.cost == float(ref["f"]) and sol.iterations == plain.stats()["iter_count"] > 5
+    assert np.array_equal(sol.nlp["lam_g"], seen["out"]["lam_g"].ravel())
+
+
 def test_forked_equals_serial_and_survives_a_dead_worker():
     import os
     calls = [lambda k=k: k * k for k in range(7)]

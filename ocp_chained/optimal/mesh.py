@@ -46,6 +46,9 @@ __all__ = ["MeshErrorEstimator", "refine_mesh", "lagrange_basis", "MAX_SPLIT"]
 MAX_SPLIT = 10
 """Most parts one interval is split into in one refinement round."""
 
+_MAPPED_SIZES = 8
+"""Mesh sizes whose mapped estimate one :class:`MeshErrorEstimator` keeps (oldest dropped)."""
+
 
 def lagrange_basis(nodes, r):
     """The Lagrange basis polynomial of ``nodes`` that is 1 at ``nodes[r]``."""
@@ -57,7 +60,9 @@ def lagrange_basis(nodes, r):
 
 
 class MeshErrorEstimator:
-    """The per-interval error estimate of one collocation scheme (SX Function, built once).
+    """The per-interval error estimate of one collocation scheme (SX Function, built once;
+    its map over each mesh size is called through a buffer, so one instance is not
+    thread-safe).
 
     Parameters
     ----------
@@ -118,6 +123,8 @@ class MeshErrorEstimator:
         else:
             XD = np.zeros((p.nxd, self._q * N))
         if N not in self._mapped:
+            if len(self._mapped) >= _MAPPED_SIZES:  # (mesh refinement visits many sizes)
+                self._mapped.pop(next(iter(self._mapped)))
             self._mapped[N] = FastFunction(self._fn.map(N))
         E = self._mapped[N](Xcols, Ucols, mesh[:-1], np.diff(mesh), XD)[0]
         return np.max(E / (1.0 + np.asarray(x_scale))[:, None], axis=0)

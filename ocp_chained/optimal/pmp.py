@@ -100,7 +100,8 @@ def costates_from_multipliers(scheme, mu, nu=None, lam_final=None):
 
 
 class PMPCheck:
-    """Hamiltonian and its derivatives on a collocation grid (CasADi maps, built once).
+    """Hamiltonian and its derivatives on a collocation grid (CasADi maps, built once and
+    called through buffers, so one instance is not thread-safe).
 
     Parameters
     ----------
