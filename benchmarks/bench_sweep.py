@@ -65,21 +65,31 @@ def median_time(repeats, over, **options):
     return statistics.median(times), times, runs[-1][1]
 
 
+def initial_states(problem, over):
+    """The initial states of the grid ``over`` (of :func:`grid`), in the sweep's point order
+    (row-major, the last key fastest)."""
+    import numpy as np
+
+    from ocp_chained.sweep.spec import parse_spec
+    axes = [np.asarray(parse_spec(k, v), dtype=float) for k, v in over.items()]
+    points = []
+    for a in axes[0]:
+        for b in axes[1]:
+            x0 = problem.x0.copy()
+            x0[0], x0[2] = a, b
+            points.append(x0)
+    return points
+
+
 def separate_solves(over):
     """Seconds of today's path for the points of ``over``: one ``solve_optimal`` each (its own
     NLP, the default guess), one after the other in this process."""
-    import numpy as np
-
     import ocp_chained as oc
-    from ocp_chained.sweep.spec import parse_spec
     p = oc.load_problem(PROBLEM)
-    axes = [np.asarray(parse_spec(k, v), dtype=float) for k, v in over.items()]
+    points = initial_states(p, over)
     start = time.perf_counter()
-    for a in axes[0]:
-        for b in axes[1]:
-            x0 = p.x0.copy()
-            x0[0], x0[2] = a, b
-            oc.solve_optimal(p.with_initial({"boundary.x0": x0.tolist()}))
+    for x0 in points:
+        oc.solve_optimal(p.with_initial({"boundary.x0": x0.tolist()}))
     return time.perf_counter() - start
 
 
@@ -95,16 +105,9 @@ def start_study(over):
     import ocp_chained as oc
     from ocp_chained.optimal import Collocation
     from ocp_chained.presets import resolve_settings
-    from ocp_chained.sweep.spec import parse_spec
     p = oc.load_problem(PROBLEM)
     coll = Collocation(p, resolve_settings(p, "default"))
-    axes = [np.asarray(parse_spec(k, v), dtype=float) for k, v in over.items()]
-    points = []
-    for a in axes[0]:
-        for b in axes[1]:
-            x0 = p.x0.copy()
-            x0[0], x0[2] = a, b
-            points.append(x0)
+    points = initial_states(p, over)
     own = [coll.solve(x0=x0) for x0 in points]  # the optima (and a warm-up of the NLP)
 
     def timed(starts):

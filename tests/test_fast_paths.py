@@ -127,19 +127,19 @@ def test_buffered_nlp_solve_equals_a_plain_nlpsol_call():
     seen = {}
     plain = coll._solver
 
-    class Spy:  # the arguments of the buffered call, and CasADi's own call with them
-        def __init__(self, fn):
-            self.fn = fn
+    class Spy:  # the buffered solver, recording the arguments and results of its call
+        def __init__(self, fast):
+            self.fast, self.fn = fast, fast.fn
 
         def __call__(self, *args):
             seen["args"] = dict(zip(plain.name_in(), args))
-            seen["out"] = dict(zip(plain.name_out(), self.fn(*args)))
+            seen["out"] = dict(zip(plain.name_out(), self.fast(*args)))
             return tuple(seen["out"].values())
 
         def stats(self):
-            return self.fn.stats()
+            return self.fast.stats()
     coll.solve()
-    coll._fast_solvers["collocation"] = Spy(coll._fast_solvers["collocation"])
+    coll._cold = Spy(coll._cold)
     sol = coll.solve()
     ref = plain(**{k: np.ravel(v) * np.ones(plain.nnz_in(k)) for k, v in seen["args"].items()})
     for name in ("x", "f", "g", "lam_x", "lam_g"):

@@ -288,8 +288,9 @@ class Collocation:
             self._opts.update(assembled_derivatives(self, graph))
         keep_freed_memory()  # Ipopt's per-iteration work space: no page faults (allocator.py)
         self._solver = ca.nlpsol("collocation", "ipopt", self._nlp, self._opts)
-        self._solver_warm = None
-        self._fast_solvers = {}  # nlpsol name -> its FastFunction (made at its first solve)
+        # solves go through a buffer: no DM conversions of the NLP-sized vectors
+        self._cold = FastFunction(self._solver)
+        self._warm = None  # the warm-started solver, likewise, made at the first warm start
         self._lam_T = self._terminal_costate()
         self._pmp = PMPCheck(problem, N, d)
         self._estimator = self.problem_part("mesh_error", lambda: MeshErrorEstimator(problem, sc))
@@ -530,7 +531,7 @@ class Collocation:
         lbx, ubx = self._bounds()
         lbg, ubg = self._constraint_bounds()
         args = {"p": np.concatenate(params), "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
-        solver = self._solver
+        solver = self._cold
         if warm_start is not None:
             if guess is not None:
                 raise ValueError("guess: give either guess or warm_start, not both")
@@ -548,24 +549,21 @@ class Collocation:
             parts = self._default_guess(x0) if guess is None else self._guess_from(guess)
             args["x0"] = np.clip(self._pack(*parts, tf_guess), lbx, ubx)
         start = time.perf_counter()
-        fast = self._fast_solvers.get(solver.name())
-        if fast is None:  # through a buffer: no DM conversions of the NLP-sized vectors
-            fast = self._fast_solvers[solver.name()] = FastFunction(solver)
-        out = fast(*(args.get(name, 0.0) for name in solver.name_in()))
-        res = {name: v.ravel() for name, v in zip(solver.name_out(), out)}
+        out = solver(*(args.get(name, 0.0) for name in solver.fn.name_in()))
+        res = {name: v.ravel() for name, v in zip(solver.fn.name_out(), out)}
         res["f"] = float(res["f"][0])
         solve_time = time.perf_counter() - start
-        stats = fast.stats()
+        stats = solver.stats()
         ipopt_status = str(stats.get("return_status", "unknown"))
         return self._solution(res, x0, ipopt_status, int(stats.get("iter_count", 0)), solve_time)
 
     def _warm_solver(self):
-        if self._solver_warm is None:
+        if self._warm is None:
             start = time.perf_counter()
-            self._solver_warm = ca.nlpsol("collocation_warm", "ipopt", self._nlp,
-                                          {**self._opts, **_WARM_OPTIONS})
+            self._warm = FastFunction(ca.nlpsol("collocation_warm", "ipopt", self._nlp,
+                                                {**self._opts, **_WARM_OPTIONS}))
             self.build_time += time.perf_counter() - start
-        return self._solver_warm
+        return self._warm
 
     def _terminal_costate(self):
         """``(T, x(T), eta, nu) -> (lam(T), d/dT)`` of the terminal Lagrangian

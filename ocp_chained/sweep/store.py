@@ -31,10 +31,15 @@ import numpy as np
 
 from ..io import ResultFolder, atomic_write_json, atomic_write_npz, python_values
 
-__all__ = ["SweepFolder", "IDENTITY", "SWEEP_JSON", "SWEEP_CSV", "SWEEP_NPZ"]
+__all__ = ["SweepFolder", "IDENTITY", "SWEEP_JSON", "SWEEP_CSV", "SWEEP_NPZ", "PARTS", "part_path",
+           "part_files"]
 
 SWEEP_JSON, SWEEP_CSV, SWEEP_NPZ = "sweep.json", "sweep.csv", "sweep.npz"
 PARTS = ".sweep-parts"
+"""The folder of a sweep's finished chunks (one ``.npz`` each) until the sweep is complete."""
+IDENTITY = ("problem", "problem_data", "over", "combine", "laws", "optimum", "solver", "checks",
+            "chunk_size", "law_points", "keep_trajectories")
+"""The ``sweep.json`` fields that make two runs the same sweep (``--resume`` checks them)."""
 
 
 def part_path(parts, chunk):
@@ -45,9 +50,6 @@ def part_path(parts, chunk):
 def part_files(parts):
     """The files of the finished chunks in the parts folder ``parts``, in chunk order."""
     return sorted(Path(parts).glob("part-*.npz"))
-IDENTITY = ("problem", "problem_data", "over", "combine", "laws", "optimum", "solver", "checks",
-            "chunk_size", "law_points", "keep_trajectories")
-"""The ``sweep.json`` fields that make two runs the same sweep (``--resume`` checks them)."""
 
 
 class SweepFolder:
