@@ -4,7 +4,9 @@ Calling a CasADi Function from Python converts every argument to a DM and every 
 (``DM.full`` goes through a Python list): tens of microseconds for a small law, and most of
 the time for large mapped evaluations. :class:`FastFunction` binds numpy arrays to a
 :meth:`casadi.Function.buffer` once; a call copies the arguments in, evaluates, and copies
-the (densified) results out. One instance is not thread-safe (its arrays are shared).
+the (densified) results out, or with ``nonzeros=True`` each result's structural nonzeros
+(what a sparse-matrix library takes with the output's fixed sparsity). One instance is not
+thread-safe (its arrays are shared).
 """
 from __future__ import annotations
 
@@ -20,22 +22,26 @@ class FastFunction:
     Parameters
     ----------
     fn : casadi.Function
+    nonzeros : bool, default False
+        Return each output's structural nonzeros (column-major, as ``fn.sparsity_out(i)``
+        orders them: ``get_ccs``) as a 1-D array instead of the dense matrix.
     """
 
-    def __init__(self, fn):
+    def __init__(self, fn, nonzeros=False):
         sparse = [fn.name_in(i) for i in range(fn.n_in()) if not fn.sparsity_in(i).is_dense()]
         if sparse:
             raise ValueError(f"{fn.name()}: FastFunction takes dense inputs only (sparse: {sparse})")
-        if all(fn.sparsity_out(i).is_dense() for i in range(fn.n_out())):
+        if nonzeros or all(fn.sparsity_out(i).is_dense() for i in range(fn.n_out())):
             dense = fn  # the buffer is then a few microseconds to make (the wrapper below 0.5 ms)
         else:
             ins = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
             outs = fn.call(ins)
             dense = ca.Function(fn.name() + "_dense", ins, [ca.densify(o) for o in outs])
         self.fn = fn
-        self._shapes = [(fn.size1_out(i), fn.size2_out(i)) for i in range(fn.n_out())]
+        self._shapes = [(fn.nnz_out(i),) if nonzeros else (fn.size1_out(i), fn.size2_out(i))
+                        for i in range(fn.n_out())]
         self._args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-        self._res = [np.zeros(r * c) for r, c in self._shapes]
+        self._res = [np.zeros(int(np.prod(shape))) for shape in self._shapes]
         self._buffer, self._eval = dense.buffer()
         for i, a in enumerate(self._args):
             self._buffer.set_arg(i, memoryview(a))
@@ -44,7 +50,7 @@ class FastFunction:
 
     def __call__(self, *args):
         """The results for ``args`` (numbers or arrays, column-major like CasADi), as a tuple
-        of arrays shaped like ``fn``'s outputs."""
+        of arrays shaped like ``fn``'s outputs (or of their nonzeros)."""
         for buf, a in zip(self._args, args):
             buf[:] = np.ravel(a, order="F")
         self._eval()

@@ -25,7 +25,8 @@ manifest.
 {``hamiltonian_spread``, ``stationarity_max``, ``costate_residual_max``, ...}, plus the
 extensions ``solver`` (the settings used), ``convergence`` and ``indirect`` (``null`` when
 the check was not run), ``ipopt_status`` (Ipopt's own status; ``status`` is "optimal" only
-when it converged *and* the mesh error estimate met the tolerance), ``final_time``,
+when it converged *and* the mesh error estimate met the tolerance), ``method`` (``ipopt``, or
+``newton`` for a Newton continuation, whose ``iterations`` are its steps), ``final_time``,
 ``mesh_error`` (``estimate``, ``tolerance``, ``refers_to``, ``worst_interval``,
 ``bound_violation``) and ``refinement`` (the rounds of adaptive mesh refinement, or
 ``null``). ``solution.npz``: ``t``, ``x``, ``u``, ``lam`` (rows are times),
@@ -360,6 +361,7 @@ def solution_record(solution):
         "convergence": solution.convergence,
         "indirect": solution.indirect,
         "ipopt_status": solution.ipopt_status,
+        "method": solution.method,
         "final_time": solution.tf,
         "mesh_error": {k: v for k, v in solution.mesh_error.items() if k != "intervals"},
         "refinement": solution.refinement,

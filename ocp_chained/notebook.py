@@ -68,8 +68,10 @@ def solution_html(solution):
     s = solution
     status = s.status + (f" ({s.status_reason})" if s.status_reason else "")
     mesh = f"{s.mesh.get('scheme', '')} degree {s.mesh.get('degree', '')}, N = {s.mesh.get('N', '')}"
+    solver = (f"{s.ipopt_status}, {s.iterations} iterations" if s.method == "ipopt"
+              else f"not run: Newton continuation, {s.iterations} steps")
     rows = [("problem", html.escape(s.problem)), ("status", html.escape(status)), ("cost J*", _cell(s.cost, 12)),
-            ("final time", _cell(s.tf)), ("Ipopt", html.escape(f"{s.ipopt_status}, {s.iterations} iterations")),
+            ("final time", _cell(s.tf)), ("Ipopt", html.escape(solver)),
             ("mesh", html.escape(mesh)), ("mesh error estimate", _cell(s.mesh_error.get("estimate"))),
             ("mesh tolerance", _cell(s.mesh_error.get("tolerance")))]
     rows += [(f"PMP {k}", _cell(v)) for k, v in s.pmp.items() if not isinstance(v, (dict, list))]

@@ -52,6 +52,25 @@ def test_assembled_equal_casadi(case):
                 assert float(ca.norm_inf(u - v)) <= 1e-14 * scale, f"{fn}[{i}]"
 
 
+@pytest.mark.parametrize("case", list(CASES))
+def test_kkt_residual_equals_casadi(case):
+    """The assembled KKT residual (Newton continuation's): the gradient of sigma f + lam'g by
+    CasADi's reverse mode of the whole NLP graph, g and f, equal to round-off."""
+    name, overrides, options = CASES[case]
+    p = oc.load_problem(name, overrides)
+    coll = Collocation(p, resolve_settings(p, "default", **options))
+    nlp = coll._nlp
+    lam_sym, sigma_sym = ca.MX.sym("lam", nlp["g"].numel()), ca.MX.sym("sigma")
+    ref = ca.Function("ref", [nlp["x"], nlp["p"], sigma_sym, lam_sym],
+                      [ca.gradient(sigma_sym * nlp["f"] + ca.dot(lam_sym, nlp["g"]), nlp["x"]), nlp["g"], nlp["f"]])
+    mine = coll.derivative_functions["kkt_residual"]
+    for seed in range(3):
+        args = _points(coll, seed)
+        for u, v in zip(mine(*args), ref(*args)):
+            u, v = np.asarray(ca.densify(u)), np.asarray(ca.densify(v))
+            assert u.shape == v.shape and np.abs(u - v).max() <= 1e-14 * max(np.abs(v).max(), 1e-300)
+
+
 @pytest.mark.parametrize("case", ["car (tracking, group error)", "path, terminal constraint, Lagrange and Mayer terms, free time"])
 def test_same_solution(case):
     name, overrides, options = CASES[case]

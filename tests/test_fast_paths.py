@@ -115,6 +115,13 @@ def test_fast_function_dense_and_sparse_outputs():
             assert len(got) == 2 and all(np.array_equal(g, w) for g, w in zip(got, want))
     with pytest.raises(ValueError, match="dense inputs only"):
         FastFunction(ca.Function("s_in", [ca.SX.sym("s", ca.Sparsity.diag(2))], [ca.SX(1)]))
+    # nonzeros=True: each output's structural nonzeros, in its sparsity's (column-major) order
+    nz = FastFunction(sparse, nonzeros=True)
+    a, b = rng.normal(size=3), rng.normal(size=2)
+    got = nz(a, b)
+    want = [np.array(v.nonzeros()) for v in sparse(a, b)]
+    assert [g.shape for g in got] == [(sparse.nnz_out(0),), (sparse.nnz_out(1),)] == [(3,), (3,)]
+    assert all(np.array_equal(g, w) for g, w in zip(got, want))
 
 
 def test_buffered_nlp_solve_equals_a_plain_nlpsol_call():

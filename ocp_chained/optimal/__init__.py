@@ -1,7 +1,8 @@
 """The "true optimal" side: direct collocation, PMP diagnostics and an indirect cross-check.
 
 :func:`solve_optimal` is the entry point; :class:`Collocation` keeps a built NLP for
-repeated solves (other initial states, warm starts).
+repeated solves (other initial states, warm starts); :class:`NewtonContinuation` follows its
+optimum from one initial state to a neighbouring one (sweeps).
 """
 from __future__ import annotations
 
@@ -12,11 +13,12 @@ import numpy as np
 from ..presets import resolve_settings
 from ..problem import Problem, load_problem
 from .collocation import Collocation, CollocationScheme, check_memory, mesh_convergence
+from .continuation import NewtonContinuation
 from .mesh import refine_mesh
 from .indirect import indirect_check
 from .solution import OptimalSolution
 
-__all__ = ["solve_optimal", "Collocation", "CollocationScheme", "OptimalSolution",
+__all__ = ["solve_optimal", "Collocation", "CollocationScheme", "NewtonContinuation", "OptimalSolution",
            "mesh_convergence", "indirect_check"]
 
 

@@ -241,6 +241,10 @@ class Collocation:
     t_collocation : ndarray, shape (N*d,)
     build_time : float
         Seconds spent building graphs and solvers so far.
+    derivative_functions : dict or None
+        The assembled ``grad_f``, ``jac_g``, ``hess_lag`` (handed to Ipopt) and
+        ``kkt_residual`` Functions (:func:`~ocp_chained.optimal.derivatives.assembled_derivatives`),
+        or None with CasADi's own derivatives.
     """
 
     def __init__(self, problem, settings=None, mesh=None, *, verbose=False, expand=False, derivatives="assembled"):
@@ -284,8 +288,11 @@ class Collocation:
         graph = self._build_nlp()
         self._nlp = {k: graph[k] for k in ("x", "p", "f", "g")}
         self.derivatives = derivatives
-        if derivatives == "assembled" and not expand:
-            self._opts.update(assembled_derivatives(self, graph))
+        # grad_f, jac_g, hess_lag (also the Newton continuation's: optimal/continuation.py)
+        self.derivative_functions = (assembled_derivatives(self, graph) if derivatives == "assembled" and not expand
+                                     else None)
+        if self.derivative_functions is not None:
+            self._opts.update({k: self.derivative_functions[k] for k in ("grad_f", "jac_g", "hess_lag")})
         keep_freed_memory()  # Ipopt's per-iteration work space: no page faults (allocator.py)
         self._solver = ca.nlpsol("collocation", "ipopt", self._nlp, self._opts)
         # solves go through a buffer: no DM conversions of the NLP-sized vectors
@@ -295,6 +302,7 @@ class Collocation:
         self._pmp = PMPCheck(problem, N, d)
         self._estimator = self.problem_part("mesh_error", lambda: MeshErrorEstimator(problem, sc))
         self._layout = self._layout_key()
+        self._nlp_bounds = None
         self.build_time = time.perf_counter() - start
 
     @property
@@ -370,15 +378,14 @@ class Collocation:
         Q = cost.map(N)(XS, W, tk, hk, XD)
         G, PATH = cons.map(N)(XS, W, tk, hk, XD)
         XT = W[end, N - 1]
-        g = [ca.vec(G)]
-        if nfix:
-            g.append(XT[np.flatnonzero(self._fixed).tolist()] - P[nx:nx + nfix])
+        terminal = [XT[np.flatnonzero(self._fixed).tolist()] - P[nx:nx + nfix]] if nfix else []
         if self._nh:
-            g.append(p.terminal_constraints(tf, XT))
-        if self._npath:
-            g.append(ca.vec(PATH))
+            terminal.append(p.terminal_constraints(tf, XT))
+        g_terminal = ca.vertcat(ca.MX(0, 1), *terminal)
+        g = ca.vertcat(ca.vec(G), g_terminal, ca.vec(PATH) if self._npath else ca.MX(0, 1))
         J = ca.sum2(Q) + self._terminal_cost(tf, XT)
-        return {"x": V, "p": P, "f": J, "g": ca.vertcat(*g), "W": W, "XS": XS, "XD": XD, "tf": tf, "XT": XT}
+        return {"x": V, "p": P, "f": J, "g": g, "W": W, "XS": XS, "XD": XD, "tf": tf, "XT": XT,
+                "g_terminal": g_terminal}
 
     def _terminal_cost(self, tf, xT):
         """``1/2 x(T)' S x(T) + mayer(T, x(T)) + weight T`` (T the final time)."""
@@ -522,15 +529,9 @@ class Collocation:
             Ipopt's return status otherwise.
         """
         p = self.problem
-        x0 = p.x0 if x0 is None else np.asarray(x0, dtype=float).ravel()
-        if x0.shape != (p.nx,) or not np.all(np.isfinite(x0)):
-            raise ValueError(f"x0: expected {p.nx} finite numbers, got {x0!r}")
-        params = [x0, p.xf[self._fixed] if self._fixed.any() else np.zeros(0)]
-        if p.uses_reference_state:
-            params.append(self._xdc.reshape(self.N, -1).ravel())
-        lbx, ubx = self._bounds()
-        lbg, ubg = self._constraint_bounds()
-        args = {"p": np.concatenate(params), "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
+        x0 = self.initial_state(x0)
+        args = self.nlp_arguments(x0)
+        lbx, ubx = args["lbx"], args["ubx"]
         solver = self._cold
         if warm_start is not None:
             if guess is not None:
@@ -557,6 +558,27 @@ class Collocation:
         ipopt_status = str(stats.get("return_status", "unknown"))
         return self._solution(res, x0, ipopt_status, int(stats.get("iter_count", 0)), solve_time)
 
+    def initial_state(self, x0=None):
+        """``x0`` as a checked array (default: the problem's initial state)."""
+        p = self.problem
+        x0 = p.x0 if x0 is None else np.asarray(x0, dtype=float).ravel()
+        if x0.shape != (p.nx,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"x0: expected {p.nx} finite numbers, got {x0!r}")
+        return x0
+
+    def nlp_arguments(self, x0):
+        """The NLP's parameter vector and bounds for the initial state ``x0``: ``{p, lbx,
+        ubx, lbg, ubg}`` (``x0``, the fixed final-state components, the reference samples)."""
+        p = self.problem
+        params = [x0, p.xf[self._fixed] if self._fixed.any() else np.zeros(0)]
+        if p.uses_reference_state:
+            params.append(self._xdc.reshape(self.N, -1).ravel())
+        if self._nlp_bounds is None:  # (they do not change: made once, read-only)
+            self._nlp_bounds = dict(zip(("lbx", "ubx", "lbg", "ubg"), (*self._bounds(), *self._constraint_bounds())))
+            for a in self._nlp_bounds.values():
+                a.flags.writeable = False
+        return {"p": np.concatenate(params), **self._nlp_bounds}
+
     def _warm_solver(self):
         if self._warm is None:
             start = time.perf_counter()
@@ -576,7 +598,10 @@ class Collocation:
             ell += ca.dot(nu, p.terminal_constraints(T, xT))
         return ca.Function("lam_T", [T, xT, eta, nu], [ca.gradient(ell, xT), ca.gradient(ell, T)])
 
-    def _solution(self, res, x0, ipopt_status, iterations, solve_time):
+    def _solution(self, res, x0, ipopt_status, iterations, solve_time, method="ipopt"):
+        """The OptimalSolution of the NLP point ``res`` (``x``, ``lam_x``, ``lam_g``, ``f``), found
+        by ``method`` (``"ipopt"``: converged when ``ipopt_status`` says so; ``"newton"``:
+        optimal/continuation.py, converged)."""
         p, sc, N = self.problem, self.scheme, self.N
         d, nx = sc.degree, p.nx
         w = res["x"]
@@ -613,7 +638,7 @@ class Collocation:
         pmp, H = self._pmp.summary(sc, grid, lam_c, lam_mesh)
         estimate = max(float(errors.max()), violation / (1.0 + float(np.max(x_scale))))
         reason = ""
-        if ipopt_status == "Solve_Succeeded":
+        if ipopt_status == "Solve_Succeeded" or method == "newton":
             status = "optimal" if estimate <= self.settings.tolerance else "mesh_unresolved"
             if status == "mesh_unresolved":
                 k = int(np.argmax(errors))
@@ -645,7 +670,7 @@ class Collocation:
             x_mesh=x_mesh, lam_mesh=lam_mesh, pmp=pmp, hamiltonian=H,
             t_collocation=self.t_collocation.copy(), settings=self.settings.to_dict(),
             nlp={"x": w, "lam_x": lam_x, "lam_g": lam_g, "layout": self._layout},
-            ipopt_status=ipopt_status, mesh_error=mesh_error, tf=tf, status_reason=reason)
+            ipopt_status=ipopt_status, mesh_error=mesh_error, tf=tf, status_reason=reason, method=method)
 
 
 def estimated_memory(problem, degree, N):
@@ -674,6 +699,8 @@ def _bound_violation(p, xc, uc, xe):
     """Largest violation of a state or input bound at the NLP's points (0 when they hold)."""
     worst = 0.0
     for arr, lo, hi in ((xc, p.x_min, p.x_max), (xe, p.x_min, p.x_max), (uc, p.u_min, p.u_max)):
+        if not (np.isfinite(lo).any() or np.isfinite(hi).any()):
+            continue
         worst = max(worst, float(np.max(np.maximum(arr - hi, 0.0), initial=0.0)),
                     float(np.max(np.maximum(lo - arr, 0.0), initial=0.0)))
     return worst

@@ -15,7 +15,9 @@ that costs more than the sum of its parts. Here each part is differentiated once
 The values are scattered into the global sparse matrices by one constant sparse matrix
 (entries that two parts share, e.g. an interval's end state in its Hessian and in the next
 one's, are summed). The three Functions have the signatures ``nlpsol`` expects for its
-``grad_f``, ``jac_g`` and ``hess_lag`` options.
+``grad_f``, ``jac_g`` and ``hess_lag`` options; a fourth, ``kkt_residual``, gives the
+gradient of the Lagrangian ``sigma f + lambda' g``, ``g`` and ``f`` in one evaluation
+(Newton continuation, :mod:`ocp_chained.optimal.continuation`).
 """
 from __future__ import annotations
 
@@ -78,7 +80,9 @@ def _local_parts(coll):
     lam, mu, sigma = ca.SX.sym("lam", ng), ca.SX.sym("mu", npi), ca.SX.sym("sigma")
     jac_nz, jr, jc = _nonzeros(ca.jacobian(ca.vertcat(g, path), z))
     grad_nz, gr, _ = _nonzeros(ca.gradient(q, z))
-    hess_nz, hr, hc = _nonzeros(ca.triu(ca.hessian(sigma * q + ca.dot(lam, g) + ca.dot(mu, path), z)[0]))
+    lagrangian = sigma * q + ca.dot(lam, g) + ca.dot(mu, path)
+    hess_nz, hr, hc = _nonzeros(ca.triu(ca.hessian(lagrangian, z)[0]))
+    lgrad_nz, lr, _ = _nonzeros(ca.gradient(lagrangian, z))
     args = [xs, w, tf, sk, dsk, xd]
     xT, nu = ca.SX.sym("xT", nx), ca.SX.sym("nu", nh)
     phi = coll._terminal_cost(tf, xT)
@@ -88,15 +92,22 @@ def _local_parts(coll):
     tjac_nz, tjr, tjc = _nonzeros(ca.jacobian(ca.vertcat(xT[fixed.tolist()] if fixed.size else ca.SX(0, 1), hT), zT))
     tgrad_nz, tgr, _ = _nonzeros(ca.gradient(phi, zT))
     thess_nz, thr, thc = _nonzeros(ca.triu(ca.hessian(sigma * phi + ca.dot(nu, hT), zT)[0]))
+    # the terminal Lagrangian's gradient: multipliers of the fixed final states and of h
+    tmult = ca.SX.sym("tmult", fixed.size + nh)
+    tlgrad_nz, tlr, _ = _nonzeros(ca.gradient(
+        sigma * phi + ca.dot(tmult, ca.vertcat(xT[fixed.tolist()] if fixed.size else ca.SX(0, 1), hT)), zT))
     return {"first": ca.Function("interval_first_derivatives", args, [jac_nz, grad_nz]),
             "second": ca.Function("interval_hessian", args + [sigma, lam, mu], [hess_nz]),
             "terminal_first": ca.Function("terminal_first_derivatives", [xT, tf], [tjac_nz, tgrad_nz]),
             "terminal_second": ca.Function("terminal_hessian", [xT, tf, sigma, nu], [thess_nz]),
-            "jac": (jr, jc), "grad": gr, "hess": (hr, hc), "tjac": (tjr, tjc), "tgrad": tgr, "thess": (thr, thc)}
+            "residual": ca.Function("interval_kkt_residual", args + [sigma, lam, mu], [lgrad_nz, g, path, q]),
+            "terminal_residual": ca.Function("terminal_kkt_residual", [xT, tf, sigma, tmult], [tlgrad_nz, phi]),
+            "jac": (jr, jc), "grad": gr, "hess": (hr, hc), "tjac": (tjr, tjc), "tgrad": tgr, "thess": (thr, thc),
+            "lgrad": lr, "tlgrad": tlr}
 
 
 def assembled_derivatives(coll, graph):
-    """``{"grad_f", "jac_g", "hess_lag"}`` Functions of the NLP of ``coll``.
+    """``{"grad_f", "jac_g", "hess_lag", "kkt_residual"}`` Functions of the NLP of ``coll``.
 
     Parameters
     ----------
@@ -159,9 +170,18 @@ def assembled_derivatives(coll, graph):
                    ca.vertcat(ca.vec(G_all), tG), dense=True)
     hess = scatter(nV, nV, (cols[:, hr], cols[:, hc]), (colT[thr], colT[thc]),
                    ca.vertcat(ca.vec(H_all), tH), upper=True)
+    # the KKT residual (gradient of the Lagrangian, constraints) for Newton continuation
+    lr, tlr = local["lgrad"], local["tlgrad"]
+    L_all, Gk, PATHk, Qk = local["residual"].map(N)(*at, sigma_in, LAM, MU)
+    tL, tPhi = local["terminal_residual"](graph["XT"], TF, sigma_in, lam_g[ng * N:ng * N + nfix + nh])
+    grad_lag = scatter(nV, 1, (cols[:, lr], np.zeros((N, lr.size), int)), (colT[tlr], np.zeros(tlr.size, int)),
+                       ca.vertcat(ca.vec(L_all), tL), dense=True)
+    g = ca.vertcat(ca.vec(Gk), graph["g_terminal"], ca.vec(PATHk) if npi else ca.MX(0, 1))
     return {
         "grad_f": ca.Function("nlp_grad_f", [V, P], [graph["f"], grad], ["x", "p"], ["f", "grad_f_x"]),
         "jac_g": ca.Function("nlp_jac_g", [V, P], [graph["g"], jac], ["x", "p"], ["g", "jac_g_x"]),
         "hess_lag": ca.Function("nlp_hess_l", [V, P, sigma_in, lam_g], [hess],
                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+        "kkt_residual": ca.Function("nlp_kkt_residual", [V, P, sigma_in, lam_g], [grad_lag, g, ca.sum2(Qk) + tPhi],
+                                    ["x", "p", "lam_f", "lam_g"], ["grad_lag_x", "g", "f"]),
     }

@@ -21,8 +21,8 @@ class OptimalSolution:
     problem : str
         Problem name.
     status : str
-        ``"optimal"`` (Ipopt converged and the mesh error estimate meets the preset's
-        tolerance), ``"mesh_unresolved"`` (Ipopt converged, the estimate is above the
+        ``"optimal"`` (the NLP solver converged and the mesh error estimate meets the preset's
+        tolerance), ``"mesh_unresolved"`` (it converged, the estimate is above the
         tolerance: the numbers are those of a mesh too coarse for the solution), or Ipopt's
         return status (e.g. ``"Infeasible_Problem_Detected"``,
         ``"Maximum_Iterations_Exceeded"``) when it did not converge.
@@ -39,7 +39,7 @@ class OptimalSolution:
         ``H_u = 0`` holds with ``u``), the mesh-point values elsewhere; see
         :mod:`ocp_chained.optimal.pmp`.
     iterations : int
-        Ipopt iterations.
+        Iterations of ``method``: Ipopt's, or the Newton continuation's steps.
     build_time, solve_time : float
         Seconds to build the NLP (graph, derivatives, solver) and to run Ipopt.
     mesh : dict
@@ -59,7 +59,11 @@ class OptimalSolution:
     convergence, indirect : dict or None
         Mesh-convergence and indirect (TPBVP) cross-checks, when run.
     ipopt_status : str
-        Ipopt's own return status.
+        Ipopt's own return status (``"not run"`` for a Newton continuation).
+    method : str
+        What solved the NLP: ``"ipopt"``, or ``"newton"``: Newton's method on the KKT
+        equations from a neighbouring point's optimum, converged to Ipopt's tolerance with
+        the second-order condition checked (:mod:`ocp_chained.optimal.continuation`).
     mesh_error : dict
         The mesh error estimate (:mod:`ocp_chained.optimal.mesh`): ``estimate`` (what the
         status compares with ``tolerance``), ``refers_to``, ``worst_interval``,
@@ -102,6 +106,7 @@ class OptimalSolution:
     tf: float = float("nan")
     refinement: list | None = None
     status_reason: str = ""
+    method: str = "ipopt"
 
     @property
     def success(self):
@@ -110,8 +115,9 @@ class OptimalSolution:
 
     @property
     def converged(self):
-        """Whether Ipopt converged (``"optimal"`` or ``"mesh_unresolved"``)."""
-        return self.ipopt_status == "Solve_Succeeded"
+        """Whether the NLP solver converged (``"optimal"`` or ``"mesh_unresolved"``): Ipopt
+        succeeded, or the Newton continuation (which returns converged solutions only)."""
+        return self.ipopt_status == "Solve_Succeeded" or self.method == "newton"
 
     def _repr_html_(self):
         from ..notebook import solution_html
