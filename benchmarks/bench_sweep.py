@@ -7,12 +7,16 @@ On ``car_tracking`` (its full horizon), medians of ``--repeats`` runs (memory: o
 - ``law_only``: a law-only sweep (``--laws sfso --no-optimum``) over 1000 initial states
   (x1e(0) x x3e(0), 40 x 25); target at most 10 s on a 2-core machine.
 - ``warm``/``cold``: an optimum sweep of 100 initial states (10 x 10), with the engine's
-  warm starts (each point starts from the previous one of its chunk) against the same
-  points with one point per chunk (``chunk_size=1``: every optimum starts cold, the NLP is
-  still built once per worker); target ``cold / warm >= 3``.
+  warm starts (the default chunks of 50 points: each chunk's first optimum by Ipopt cold,
+  every other one by Newton continuation from the nearest finished point of its chunk)
+  against the same points with one point per chunk (``chunk_size=1``: every optimum by
+  Ipopt started cold, the NLP still built once per worker); target ``cold / warm >= 3``.
+  Also the same ratio of the solves alone (the mean of ``optimal.solve_time_s``: Ipopt's
+  call, or the Newton continuation's, without building, certificate and files).
 - ``start_study``: the same 100 points in this process on one NLP, without the sweep's
-  workers and files: started cold, from the previous point, and from each point's own
-  optimum, the bound of what any warm start could gain (see :func:`start_study`).
+  workers and files: Ipopt started cold, from the previous point, and from each point's
+  own optimum (what no Ipopt warm start can beat), and the Newton continuation from the
+  previous point (see :func:`start_study`).
 - ``dask``/``local``: 200 optimum points (20 x 10) on a Dask LocalCluster against the local
   process pool, the same workers; target ``dask / local <= 1.5``.
 - ``memory``: the peak resident memory of a law-only sweep of 10 000 points (100 x 100)
@@ -46,23 +50,27 @@ def grid(n0, n1):
 
 
 def run(over, **options):
-    """``(seconds, mean Ipopt iterations per point or None)`` of one sweep into a fresh
-    temporary folder."""
+    """``(seconds, mean iterations per point or None, mean solve seconds per point or None)``
+    of one sweep into a fresh temporary folder."""
     from ocp_chained.sweep import sweep
 
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
         result = sweep(PROBLEM, over, out=os.path.join(out, "sweep"), **options)
         seconds = time.perf_counter() - start
-        iterations = result.arrays().get("optimal.iterations")
-        return seconds, None if iterations is None else float(iterations.mean())
+        a = result.arrays(["optimal.iterations", "optimal.solve_time_s"])
+        if not a:
+            return seconds, None, None
+        return seconds, float(a["optimal.iterations"].mean()), float(a["optimal.solve_time_s"].mean())
 
 
 def median_time(repeats, over, **options):
-    """``(median seconds, every run's seconds, mean iterations of the last run)``."""
+    """``(median seconds, every run's seconds, mean iterations of the last run, median of the
+    runs' mean solve seconds)``."""
     runs = [run(over, **options) for _ in range(repeats)]
-    times = [t for t, _ in runs]
-    return statistics.median(times), times, runs[-1][1]
+    times = [t for t, _, _ in runs]
+    solves = [s for _, _, s in runs if s is not None]
+    return statistics.median(times), times, runs[-1][1], statistics.median(solves) if solves else None
 
 
 def initial_states(problem, over):
@@ -94,31 +102,38 @@ def separate_solves(over):
 
 
 def start_study(over):
-    """What any warm start could gain, in one process on one NLP (no sweep machinery):
-    ``{cold, neighbour, own}`` -> ``(seconds per point, mean Ipopt iterations)``, where
-    ``cold`` starts every point from the default guess, ``neighbour`` from the previous
-    point (the engine's warm start, along the grid's rows) and ``own`` from the point's own
-    optimum (found before): no warm start can do better than that one, so ``cold / own``
-    bounds the warm-start speed-up from above."""
+    """What the starts gain, in one process on one NLP (no sweep machinery): ``{cold,
+    neighbour, own, newton}`` -> ``(seconds per point, mean iterations)``, where Ipopt starts
+    every point from the default guess (``cold``), from the previous point (``neighbour``)
+    or from the point's own optimum (``own``, found before: no Ipopt warm start can do
+    better), and ``newton`` is the Newton continuation from the previous point (its steps;
+    the first point by Ipopt cold). Each includes the solution's certificate (mesh error,
+    PMP summary)."""
     import numpy as np
 
     import ocp_chained as oc
     from ocp_chained.optimal import Collocation
+    from ocp_chained.optimal.continuation import NewtonContinuation
     from ocp_chained.presets import resolve_settings
     p = oc.load_problem(PROBLEM)
     coll = Collocation(p, resolve_settings(p, "default"))
+    newton = NewtonContinuation(coll)
     points = initial_states(p, over)
     own = [coll.solve(x0=x0) for x0 in points]  # the optima (and a warm-up of the NLP)
 
     def timed(starts):
         its, start, previous = [], time.perf_counter(), None
+        newton.reset()
         for x0, own_sol in zip(points, own):
-            warm = {"cold": None, "neighbour": previous, "own": own_sol}[starts]
-            sol = coll.solve(x0=x0, warm_start=warm)
+            if starts == "newton" and previous is not None:
+                sol = newton.solve(x0, previous) or coll.solve(x0=x0, warm_start=previous)
+            else:
+                warm = {"cold": None, "neighbour": previous, "own": own_sol, "newton": None}[starts]
+                sol = coll.solve(x0=x0, warm_start=warm)
             previous = sol if sol.converged else previous
             its.append(sol.iterations)
         return (time.perf_counter() - start) / len(points), float(np.mean(its))
-    return {name: timed(name) for name in ("cold", "neighbour", "own")}
+    return {name: timed(name) for name in ("cold", "neighbour", "own", "newton")}
 
 
 def _children():
@@ -192,24 +207,29 @@ def main(argv=None):
     res = {"problem": PROBLEM, "workers": w, "repeats": r, "cores": os.cpu_count()}
     rows = []
     if "law_only" not in skip:
-        res["law_only_1000_s"], res["law_only_1000_runs_s"], _ = median_time(r, grid(40, 25), laws=["sfso"],
-                                                                             optimum=False, workers=w)
+        res["law_only_1000_s"], res["law_only_1000_runs_s"], _, _ = median_time(r, grid(40, 25), laws=["sfso"],
+                                                                                optimum=False, workers=w)
         rows.append(("law-only sweep, sfso, 1000 points", f"{res['law_only_1000_s']:.2f} s", "<= 10 s",
                      res["law_only_1000_s"] <= 10))
     if "warm" not in skip:
-        res["warm_100_s"], res["warm_100_runs_s"], res["warm_iterations"] = median_time(
+        res["warm_100_s"], res["warm_100_runs_s"], res["warm_iterations"], res["warm_solve_s"] = median_time(
             r, grid(10, 10), laws=[], workers=w)
-        res["cold_100_s"], res["cold_100_runs_s"], res["cold_iterations"] = median_time(
+        res["cold_100_s"], res["cold_100_runs_s"], res["cold_iterations"], res["cold_solve_s"] = median_time(
             r, grid(10, 10), laws=[], workers=w, chunk_size=1)
         res["cold_over_warm"] = res["cold_100_s"] / res["warm_100_s"]
+        res["cold_over_warm_solves"] = res["cold_solve_s"] / res["warm_solve_s"]
         rows.append(("optimum, 100 points: cold / warm",
                      f"{res['cold_100_s']:.2f} s / {res['warm_100_s']:.2f} s = {res['cold_over_warm']:.2f}",
                      ">= 3", res["cold_over_warm"] >= 3))
-        rows.append(("  mean Ipopt iterations per point: cold, warm",
+        rows.append(("  the solves alone, mean per point: cold / warm",
+                     f"{1e3 * res['cold_solve_s']:.1f} / {1e3 * res['warm_solve_s']:.1f} ms = "
+                     f"{res['cold_over_warm_solves']:.2f}", "", True))
+        rows.append(("  mean iterations per point: cold (Ipopt), warm (Newton steps, Ipopt's)",
                      f"{res['cold_iterations']:.1f}, {res['warm_iterations']:.1f}", "", True))
         study = start_study(grid(10, 10))
         res["start_study"] = {k: {"seconds_per_point": t, "iterations": i} for k, (t, i) in study.items()}
-        for name, what in (("neighbour", "the previous point"), ("own", "its own optimum (the bound)")):
+        for name, what in (("neighbour", "the previous point"), ("own", "its own optimum"),
+                           ("newton", "the previous point by Newton")):
             ratio = study["cold"][0] / study[name][0]
             rows.append((f"  one process, one NLP: cold / started at {what}",
                          f"{1e3 * study['cold'][0]:.1f} / {1e3 * study[name][0]:.1f} ms = {ratio:.2f} "
@@ -220,9 +240,9 @@ def main(argv=None):
                      f"{res['separate_100_s']:.2f} s / {res['warm_100_s']:.2f} s = {res['separate_over_warm']:.2f}",
                      "", True))
     if "dask" not in skip:
-        res["local_200_s"], res["local_200_runs_s"], _ = median_time(r, grid(20, 10), laws=[], workers=w)
-        res["dask_200_s"], res["dask_200_runs_s"], _ = median_time(r, grid(20, 10), laws=[], workers=w,
-                                                                   executor="dask")
+        res["local_200_s"], res["local_200_runs_s"], _, _ = median_time(r, grid(20, 10), laws=[], workers=w)
+        res["dask_200_s"], res["dask_200_runs_s"], _, _ = median_time(r, grid(20, 10), laws=[], workers=w,
+                                                                      executor="dask")
         res["dask_over_local"] = res["dask_200_s"] / res["local_200_s"]
         rows.append(("optimum, 200 points: dask LocalCluster / local",
                      f"{res['dask_200_s']:.2f} s / {res['local_200_s']:.2f} s = {res['dask_over_local']:.2f}",

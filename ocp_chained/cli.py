@@ -290,6 +290,9 @@ def cmd_export(args):
 
 
 def cmd_sweep(args):
+    if not args.scheduler:  # the workers' forkserver imports while this process does
+        from .workers import start
+        start()
     from .sweep import sweep  # the sweep engine (process pools, Dask): loaded only for this command
 
     over = {}
@@ -446,7 +449,8 @@ def build_parser():
     p.add_argument("--checks", action="store_true",
                    help="certify every optimum (mesh convergence, indirect check; slow: no warm starts)")
     p.add_argument("--chunk-size", type=int, metavar="K",
-                   help="points per task (default: a sixteenth of the grid, at most 64)")
+                   help="points per task (default: a sixteenth of the grid within 1..64; with the optimum "
+                        "at least 50, or the whole grid: each chunk's first optimum starts cold)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--report", action="store_true",
                    help="then write the sweep's page, sweep.html, into the sub-folder 'report' of --out "

@@ -795,7 +795,7 @@ class Problem:
         point.source_data = data
         point.x0 = point._initial_state(data["boundary"])
         point._check_initial()
-        point._check_finite()
+        point._check_finite(initial_only=True)
         point.data = point._resolved(data)
         return point
 
@@ -804,37 +804,50 @@ class Problem:
             if vec is not None and (np.any(vec < self.x_min) or np.any(vec > self.x_max)):
                 raise ProblemError(f"boundary.{key}", "lies outside bounds.x_min/x_max")
 
-    def _check_finite(self):
+    def _check_finite(self, initial_only=False):
         """Evaluate the compiled expressions at x0, u = 0 and five times of the horizon: a
-        non-finite value (``a/0``, ``log(-1)``) is bad input naming the expression."""
-        times = self.t0 + (self.tf - self.t0) * np.linspace(0.0, 1.0, 5)
-        u0 = np.zeros(self.nu)
-        xd = self.reference_state(times) if self.uses_reference_state else np.zeros((times.size, 0))
+        non-finite value (``a/0``, ``log(-1)``) is bad input naming the expression. With
+        ``initial_only`` (:meth:`with_initial`) the reference inputs, which do not depend on
+        x0, are not evaluated again."""
+        times, xd, fns = self.memo(("finite_check",), self._finite_check_parts)
+        u0 = np.zeros((self.nu, times.size))
         custom = self.model.kind == "custom"
-        if self.reference is not None:
-            ts = ca.SX.sym("t")
-            ud = np.array(ca.Function("ud", [ts], [self.reference.ud_sx(ts)]).map(times.size)(times.reshape(1, -1)))
+        if self.reference is not None and not initial_only:
+            ud = np.asarray(fns["ud"](times.reshape(1, -1)))
             bad = np.argwhere(~np.isfinite(ud))
             if bad.size:
                 raise ProblemError(f"reference.u[{bad[0][0]}]", f"is not finite at t = {times[bad[0][1]]:g}")
-        for k, t in enumerate(times):
-            f = np.array(self.dynamics(t, self.x0, u0, xd[k])).ravel()
-            bad = np.flatnonzero(~np.isfinite(f))
+        x0 = np.repeat(self.x0.reshape(-1, 1), times.size, axis=1)
+        f = np.asarray(fns["dynamics"](times.reshape(1, -1), x0, u0, xd))
+        checks = [("cost.lagrange" if self.general_lagrange else "cost", np.asarray(fns["lagrange"](times.reshape(1, -1), x0, u0)))]
+        if self.path is not None:
+            checks.append(("constraints.path", np.asarray(fns["path"](times.reshape(1, -1), x0, u0))))
+        for k, t in enumerate(times):  # (the first time at which something is not finite)
+            bad = np.flatnonzero(~np.isfinite(f[:, k]))
             if bad.size:
                 field = f"model.dynamics[{bad[0]}]" if custom else "boundary.x0"
                 raise ProblemError(field, f"the dynamics are not finite at t = {t:g}, x = x0, u = 0")
-            checks = [("cost.lagrange" if self.general_lagrange else "cost", self.lagrange(t, self.x0, u0))]
-            if self.path is not None:
-                checks.append(("constraints.path", self.path(t, self.x0, u0)))
             for field, value in checks:
-                value = np.array(value).ravel()
-                if not np.all(np.isfinite(value)):
-                    bad = np.flatnonzero(~np.isfinite(value))[0]
+                if not np.all(np.isfinite(value[:, k])):
+                    bad = np.flatnonzero(~np.isfinite(value[:, k]))[0]
                     where = f"{field}[{bad}]" if field == "constraints.path" else field
                     raise ProblemError(where, f"is not finite at t = {t:g}, x = x0, u = 0")
         for field, fn in (("cost.mayer", self.mayer), ("boundary.terminal", self.terminal_constraints)):
             if fn is not None and not np.all(np.isfinite(np.array(fn(self.tf, self.x0)))):
                 raise ProblemError(field, f"is not finite at t = {self.tf:g}, x = x0")
+
+    def _finite_check_parts(self):
+        """``(times, reference states (nxd, 5), mapped Functions)`` of :meth:`_check_finite`,
+        which do not depend on x0 (made once, kept by :meth:`memo`)."""
+        times = self.t0 + (self.tf - self.t0) * np.linspace(0.0, 1.0, 5)
+        xd = self.reference_state(times).T if self.uses_reference_state else np.zeros((0, times.size))
+        fns = {"dynamics": self.dynamics.map(times.size), "lagrange": self.lagrange.map(times.size)}
+        if self.path is not None:
+            fns["path"] = self.path.map(times.size)
+        if self.reference is not None:
+            ts = ca.SX.sym("t")
+            fns["ud"] = ca.Function("ud", [ts], [self.reference.ud_sx(ts)]).map(times.size)
+        return times, xd, fns
 
     @property
     def is_classic(self):

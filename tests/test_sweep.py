@@ -91,7 +91,10 @@ def test_acceptance_equals_separate_solves_and_compares(acceptance):
     problem, result = acceptance
     a = result.arrays()
     assert list(a["point"]) == list(range(25)) and result.computed == 25
-    assert (a["optimal.warm_start"] >= 0).sum() == 12  # continuation within the 13 chunks of 2 points
+    # one chunk (an optimum sweep's default: at least 50 points, or the grid): the first optimum
+    # by Ipopt cold, the 24 others by Newton continuation from their nearest finished point
+    assert result.meta["chunk_size"] == 25 and (a["optimal.warm_start"] >= 0).sum() == 24
+    assert list(a["optimal.method"]) == ["ipopt"] + ["newton"] * 24
     riccati = solve_riccati(problem)  # the same for every initial state
     worst = {}
     for i in range(25):
@@ -147,8 +150,10 @@ def test_parameter_sweep_of_hybrid_laws_equals_compare(tmp_path):
 
 
 def test_a_failed_warm_start_is_retried_cold(monkeypatch):
-    """In a worker (here in-process): a warm solve that does not converge is redone cold."""
+    """In a worker (here in-process): a Newton continuation that fails falls back to Ipopt warm
+    from the same neighbour, and a warm solve that does not converge is redone cold."""
     from ocp_chained.optimal import Collocation
+    from ocp_chained.optimal.continuation import NewtonContinuation
     from ocp_chained.sweep import _task, runner, task_settings
     from ocp_chained.sweep.spec import make_grid
 
@@ -156,21 +161,56 @@ def test_a_failed_warm_start_is_retried_cold(monkeypatch):
 
     def failing_warm(self, x0=None, guess=None, warm_start=None):
         sol = solve(self, x0=x0, guess=guess, warm_start=warm_start)
-        calls.append(warm_start is not None)
+        calls.append("cold" if warm_start is None else "warm")
         if warm_start is not None:
             sol.status = sol.ipopt_status = "Maximum_Iterations_Exceeded"
         return sol
 
+    def failing_newton(self, x0, start):
+        calls.append("newton")
+        return None
+
     monkeypatch.setattr(Collocation, "solve", failing_warm)
+    monkeypatch.setattr(NewtonContinuation, "solve", failing_newton)
     monkeypatch.setattr(runner, "_GROUPS", type(runner._GROUPS)())
     problem = oc.load_problem("car_tracking", CAR)
     grid = make_grid({"boundary.x0[0]": "[-3, -2.5, -2]"})
     x0s = np.array([problem.with_overrides({"boundary.x0": [v, -1, np.pi, 0]}).x0 for v in (-3, -2.5, -2)])
     settings = task_settings(problem, [], True, "default", False, False)
     rows = runner.run_chunk(_task(settings, grid, 0, 3, x0s, problem))["rows"]
-    assert calls == [False, True, False, True, False]  # cold; warm fails, cold; warm fails, cold
+    assert calls == ["cold"] + ["newton", "warm", "cold"] * 2
     assert [r["optimal.warm_start"] for r in rows] == [-1, -1, -1]
+    assert [r["optimal.method"] for r in rows] == ["ipopt"] * 3
     assert [r["optimal.status"] for r in rows] == ["optimal"] * 3
+
+
+def test_each_optimum_starts_from_the_nearest_finished_point_of_its_chunk():
+    """A 3 x 3 grid in one chunk: the first point cold (Ipopt), every other one by Newton
+    continuation from its nearest finished neighbour (the point before it in its row, the
+    first of a row from the one above), with J* equal to a cold solve's to 1e-9."""
+    from ocp_chained.optimal import Collocation
+    from ocp_chained.presets import resolve_settings
+    from ocp_chained.sweep import _task, runner, task_settings
+    from ocp_chained.sweep.spec import make_grid
+
+    problem = oc.load_problem("car_tracking", CAR)
+    grid = make_grid({"boundary.x0[0]": "linspace(-3,-2,3)", "boundary.x0[2]": "linspace(2.9,3.3,3)"})
+    x0s = np.array([[a, -1, b, 0] for a in np.linspace(-3, -2, 3) for b in np.linspace(2.9, 3.3, 3)])
+    settings = task_settings(problem, [], True, "default", False, False)
+    task = _task(settings, grid, 0, 9, x0s, problem)
+    rows = runner.run_chunk(task)["rows"]
+    again = runner.run_chunk(task)["rows"]  # (the worker's cached NLP, its continuation reset)
+    for a, b in zip(rows, again):
+        a, b = dict(a), dict(b)
+        a.pop("optimal.solve_time_s"), b.pop("optimal.solve_time_s")
+        assert a == b
+    assert [r["optimal.warm_start"] for r in rows] == [-1, 0, 1, 0, 3, 4, 3, 6, 7]
+    assert [r["optimal.method"] for r in rows] == ["ipopt"] + ["newton"] * 8
+    assert all(r["optimal.status"] == "optimal" for r in rows)
+    coll = Collocation(problem, resolve_settings(problem))
+    for row, x0 in zip(rows, x0s):
+        assert row["optimal.cost"] == pytest.approx(coll.solve(x0=x0).cost, rel=1e-9, abs=0)
+        assert 1 <= row["optimal.iterations"] <= 12 or row["point"] == 0
 
 
 # -- bad input: exit 2 before any work -----------------------------------------------------
@@ -278,6 +318,25 @@ def test_sigkill_then_resume_gives_the_same_rows(tmp_path):
     assert Sweep.read(whole).meta["complete"]
 
 
+def test_a_killed_sweep_leaves_no_process_behind(tmp_path):
+    """SIGKILL of the sweep process alone: its workers (forks of the pool's forkserver) and the
+    forkserver end by themselves within seconds."""
+    psutil = pytest.importorskip("psutil")
+    folder = tmp_path / "sweep"
+    args = [a if a != "1" else "2" for a in SWEEP_ARGS]
+    proc = subprocess.Popen([sys.executable, "-m", "ocp_chained.cli", "sweep", *args, "--out", str(folder)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while not part_files(folder / PARTS) and time.time() < deadline:
+        time.sleep(0.05)
+    children = psutil.Process(proc.pid).children(recursive=True)
+    assert children, "no worker process found"
+    proc.kill()
+    proc.wait()
+    gone, alive = psutil.wait_procs(children, timeout=10)
+    assert not alive, [c.cmdline() for c in alive]
+
+
 def test_a_dead_local_worker_is_replaced_and_the_rows_are_complete(tmp_path):
     """A worker killed mid-sweep: its chunks run again on a new pool; rows as uninterrupted."""
     psutil = pytest.importorskip("psutil")  # (installed with distributed, in the test extra)
@@ -289,10 +348,10 @@ def test_a_dead_local_worker_is_replaced_and_the_rows_are_complete(tmp_path):
     deadline = time.time() + 60
     while len(part_files(folder / PARTS)) < 2 and time.time() < deadline:
         time.sleep(0.05)
-    def is_worker(child):
+    def is_worker(child):  # spawned, or forked by the pool's forkserver
         try:
-            return any("spawn_main" in part for part in child.cmdline())
-        except psutil.Error:  # gone meanwhile
+            return "spawn_main" in " ".join(child.cmdline()) or "forkserver" in " ".join(child.parent().cmdline())
+        except (psutil.Error, AttributeError):  # gone meanwhile
             return False
     workers = [c.pid for c in psutil.Process(proc.pid).children(recursive=True) if is_worker(c)]
     assert workers, "no worker process found"

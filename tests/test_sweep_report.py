@@ -59,7 +59,7 @@ def write_sweep(folder, over, laws, row, combine="product", optimum=True, comple
             cells = [r[c] for r in rows]
             if c == "point":
                 arrays[c] = np.array(cells, dtype=int)
-            elif c.endswith(".status") or c == "error":
+            elif c.endswith((".status", ".method")) or c == "error":
                 arrays[c] = np.array([str(v) for v in cells])
             else:
                 arrays[c] = np.array([np.nan if v == "" else float(v) for v in cells])
@@ -72,7 +72,8 @@ def law_row(laws, gap, status=lambda p, v, law: "ok", optimum=True):
     def row(p, values):
         j = 10.0 + p
         out = {"optimal.status": "optimal" if p % 7 else "mesh_unresolved", "optimal.cost": j,
-               "optimal.iterations": 12, "optimal.warm_start": p - 1} if optimum else {}
+               "optimal.iterations": 12, "optimal.method": "newton" if p else "ipopt",
+               "optimal.warm_start": p - 1} if optimum else {}
         for law in laws:
             s = status(p, values, law)
             g = gap(values, law)

@@ -26,7 +26,7 @@ from .runner import OPTIMAL_FIELDS, law_fields, run_chunk
 from .spec import MAX_POINTS, make_grid, parse_key, point_overrides
 from .store import SWEEP_CSV, SWEEP_JSON, SWEEP_NPZ, SweepFolder
 
-__all__ = ["sweep", "Sweep", "MAX_POINTS", "chunk_size_for"]
+__all__ = ["sweep", "Sweep", "MAX_POINTS", "OPTIMUM_CHUNK", "chunk_size_for"]
 
 LAW_POINTS = 2001
 """Points of each law's output grid, as ``compare``'s default (its metrics equal compare's)."""
@@ -35,13 +35,16 @@ _DESCRIPTIONS = {
     "point": "index of the point in the grid (row-major for a product, last key fastest)",
     "optimal.status": "optimum status: optimal / mesh_unresolved / check_failed / an Ipopt status / error",
     "optimal.cost": "J*, the optimal cost (problem units)",
-    "optimal.iterations": "Ipopt iterations of the reported solve",
-    "optimal.warm_start": "point the solve was warm-started from (-1: cold start)",
+    "optimal.iterations": "iterations of the reported solve: Ipopt's, or the Newton continuation's steps",
+    "optimal.method": "what solved the NLP: ipopt, or newton (continuation from the optimum of point "
+                      "optimal.warm_start, second-order condition checked)",
+    "optimal.warm_start": "point the solve was started from (-1: cold start)",
     "optimal.mesh_error": "mesh error estimate (relative state error between collocation points)",
     "optimal.hamiltonian_spread": "PMP certificate: spread of the Hamiltonian along the solution",
     "optimal.stationarity_max": "PMP certificate: max |dH/du|",
     "optimal.costate_residual_max": "PMP certificate: max |lam' + dH/dx|",
-    "optimal.solve_time_s": "Ipopt wall time of the reported solve, s (timing: not reproducible)",
+    "optimal.solve_time_s": "wall time of the reported solve (Ipopt's or the Newton continuation's), s "
+                            "(timing: not reproducible)",
     "status": "closed-loop status: ok / diverged / singular / failed / not applicable / error",
     "status_time": "time of divergence or singularity (empty otherwise), problem time units",
     "cost": "the law's cost J (problem units)",
@@ -75,10 +78,19 @@ _SAMPLED_DESCRIPTIONS = {
 ``ocp-chained compare`` measures it there (:mod:`ocp_chained.compare_sampled`)."""
 
 
-def chunk_size_for(n_points):
-    """The default chunk size: a function of the number of points only (never of the workers),
-    so that the warm-start neighbours, and hence the rows, do not depend on the executor."""
-    return max(1, min(64, math.ceil(n_points / 16)))
+OPTIMUM_CHUNK = 50
+"""Default least points per chunk of an optimum sweep: a chunk's first optimum starts cold
+(about 5 times the cost of a Newton-continued one on ``car_tracking``), the others from
+their nearest finished neighbour in the chunk."""
+
+
+def chunk_size_for(n_points, optimum=False):
+    """The default chunk size: a function of the number of points (and of whether the optimum
+    is solved) only, never of the workers, so that the warm-start neighbours, and hence the
+    rows, do not depend on the executor: ``ceil(n / 16)`` within ``[1, 64]``, for an optimum
+    sweep at least :data:`OPTIMUM_CHUNK` (or all the points)."""
+    size = max(1, min(64, math.ceil(n_points / 16)))
+    return max(size, min(n_points, OPTIMUM_CHUNK)) if optimum else size
 
 
 def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None, combine="product",
@@ -145,8 +157,12 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
     from ..laws import applicable_laws, check_problem_laws, law_factory
     from ..presets import load_preset
     from ..problem import Problem, load_problem
+    from ..workers import start as start_workers_server
     from .executors import make_executor
     from .progress import Progress, check_mode
+
+    if not scheduler:  # the local pool's and a LocalCluster's workers fork from it: it imports meanwhile
+        start_workers_server()
 
     if not isinstance(problem, Problem):
         problem = load_problem(problem)
@@ -165,7 +181,7 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
     load_preset(solver)
     grid = make_grid(over, combine)
     n = grid.size
-    size = chunk_size_for(n) if chunk_size is None else chunk_size
+    size = chunk_size_for(n, optimum) if chunk_size is None else chunk_size
     if not isinstance(size, int) or isinstance(size, bool) or size < 1:
         raise ValueError(f"--chunk-size: expected a whole number >= 1, got {chunk_size!r}")
     columns = (["point"] + grid.columns
@@ -251,7 +267,8 @@ def _task(settings, grid, chunk, size, x0s, problem):
     points = []
     for i in range(chunk * size, min((chunk + 1) * size, grid.size)):
         structural, initial = point_overrides(grid, i, problem.source_data)
-        points.append({"point": i, "structural": structural, "initial": initial, "x0": x0s[i].tolist()})
+        points.append({"point": i, "structural": structural, "initial": initial, "x0": x0s[i].tolist(),
+                       "coordinates": grid.coordinates(i)})
     return {**settings, "chunk": chunk, "points": points}
 
 

@@ -5,17 +5,19 @@ processes (each worker keeps its built NLPs and laws for the chunks it gets) and
 results in completion order, with a bounded number of chunks in flight so that memory does
 not grow with the sweep.
 
-- :class:`LocalExecutor`: :class:`concurrent.futures.ProcessPoolExecutor` with the
-  ``spawn`` start method (no forked CasADi/Ipopt state), ``workers`` processes (default
-  :func:`os.cpu_count`). A worker that dies (killed, out of memory) breaks the pool: a new
-  pool is started and the chunks that were in hand are run again (results already
-  returned are kept), at most :data:`MAX_RESTARTS` times a sweep; beyond that the sweep
-  stops with :class:`~concurrent.futures.process.BrokenProcessPool` (``--resume`` then
-  completes it).
+- :class:`LocalExecutor`: :class:`concurrent.futures.ProcessPoolExecutor` of ``workers``
+  processes (default :func:`os.cpu_count`), forks of the process's forkserver that has
+  imported the worker modules, or spawned where there is none (:mod:`ocp_chained.workers`):
+  never forks of the sweep process; later sweeps of a session start at once. A worker that
+  dies (killed, out of memory) breaks the pool: a new pool is started and the chunks that
+  were in hand are run again (results already returned are kept), at most
+  :data:`MAX_RESTARTS` times a sweep; beyond that the sweep stops with
+  :class:`~concurrent.futures.process.BrokenProcessPool` (``--resume`` then completes it).
 - :class:`DaskExecutor`: ``distributed.Client(address)`` (the connection must succeed
   within ``timeout`` seconds, else ``ValueError`` naming the address), or without an
-  address a ``LocalCluster`` of ``workers`` single-threaded worker processes. A worker that
-  dies has its chunks resubmitted by the scheduler; the sweep folder writes each chunk once.
+  address a ``LocalCluster`` of ``workers`` single-threaded worker processes (started like
+  the local pool's: by the forkserver where there is one). A worker that dies has its
+  chunks resubmitted by the scheduler; the sweep folder writes each chunk once.
   A worker process runs one chunk at a time (its cache and solvers are not shared between
   threads), so a cluster's workers are best started with one thread each
   (``dask worker ADDRESS --nthreads 1 --nworkers N``); they need ``ocp_chained`` installed.
@@ -23,6 +25,8 @@ not grow with the sweep.
 from __future__ import annotations
 
 import os
+
+from ..workers import context
 
 __all__ = ["LocalExecutor", "DaskExecutor", "make_executor", "CONNECT_TIMEOUT", "MAX_RESTARTS"]
 
@@ -39,7 +43,7 @@ def _window(workers):
 
 
 class LocalExecutor:
-    """A pool of ``workers`` spawned processes (module docstring).
+    """A pool of ``workers`` processes (module docstring).
 
     Attributes
     ----------
@@ -56,11 +60,10 @@ class LocalExecutor:
         self._pool = self._start()
 
     def _start(self):
-        import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
         from .runner import prime, watch_parent
-        pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
+        pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context(),
                                    initializer=watch_parent, initargs=(os.getpid(),))
         for _ in range(self.workers):  # start the workers now: they import while the parent validates
             pool.submit(prime)
@@ -126,9 +129,11 @@ class DaskExecutor:
                                  f"({' '.join(str(exc).split())[:160]})") from None
             self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
         else:
+            import dask
             self.workers = int(workers or os.cpu_count() or 1)
-            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=":0", silence_logs=logging.ERROR)
+            with dask.config.set({"distributed.worker.multiprocessing-method": context().get_start_method()}):
+                self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                            dashboard_address=":0", silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
         from .runner import prime
         self._primes = [self.client.submit(prime, workers=[w], pure=False, allow_other_workers=False)

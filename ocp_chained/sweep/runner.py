@@ -20,11 +20,15 @@ with the same functions (``solve_riccati``, ``make_problem_law``, ``undefined_la
   only after the builds for two different ``x0`` serialise to the same CasADi Functions
   and observer start (laws whose observer or gains use ``x0``, e.g. the LTV observer of
   ``ofso``, are rebuilt per point).
-- **Warm starts.** Within a chunk, each optimum starts from the previous point of the
-  chunk (same group, converged): a primal-dual warm start of the same NLP. Chunks are
-  fixed by point index, so the neighbour does not depend on which worker runs what. A
-  warm start that does not converge is retried cold. With ``checks`` or a preset that
-  refines the mesh, each point is a plain :func:`~ocp_chained.solve_optimal` (cold).
+- **Warm starts.** Within a chunk, each optimum starts from the nearest converged optimum
+  of the chunk (same group; nearest in the grid coordinates, :meth:`Grid.coordinates
+  <ocp_chained.sweep.spec.Grid.coordinates>`): by Newton continuation on the KKT equations
+  (:mod:`ocp_chained.optimal.continuation`) where the NLP has only equality constraints and
+  no bounds, else, or when that does not converge, by Ipopt warm-started there (primal-
+  dual); one that does not converge is retried cold. Chunks are fixed by point index and
+  run in point order, so the start, and the result, does not depend on which worker runs
+  what. With ``checks`` or a preset that refines the mesh, each point is a plain
+  :func:`~ocp_chained.solve_optimal` (cold).
 - **Sampled-data problems** (``[simulation] integrator = "fixed"``): each point is what
   ``compare`` does there (:mod:`~ocp_chained.compare_sampled`, without its sample-time
   study): the optimum of the point's segment problem (cold), each law by the fixed-step
@@ -43,16 +47,17 @@ import json
 import threading
 import time
 from collections import OrderedDict
+from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["run_chunk", "prime", "watch_parent", "group_key", "law_fields", "LAW_FIELDS", "SAMPLED_LAW_FIELDS",
-           "OPTIMAL_FIELDS", "MAX_GROUPS"]
+__all__ = ["run_chunk", "prime", "watch_parent", "group_key", "law_fields", "LAW_FIELDS",
+           "SAMPLED_LAW_FIELDS", "OPTIMAL_FIELDS", "MAX_GROUPS"]
 
 MAX_GROUPS = 8
 """Groups (distinct problems) a worker keeps built; the least recently used is dropped."""
 
-OPTIMAL_FIELDS = ("status", "cost", "iterations", "warm_start", "mesh_error", "hamiltonian_spread",
+OPTIMAL_FIELDS = ("status", "cost", "iterations", "method", "warm_start", "mesh_error", "hamiltonian_spread",
                   "stationarity_max", "costate_residual_max", "solve_time_s")
 LAW_FIELDS = ("status", "status_time", "cost", "gap", "residue_l2", "residue_max", "final_error",
               "rate", "peak_input")
@@ -146,6 +151,7 @@ class _Group:
         self.sampled = problem.sampled_data
         self.laws = {name: _LawSlot(name) for name in task["laws"]}
         self._riccati = self._collocation = None
+        self._newton = self._newton_chunk = None  # (False: the NLP does not qualify)
         self._targets = {}
 
     def target(self, t):
@@ -177,6 +183,18 @@ class _Group:
     def settings(self):
         from ..presets import resolve_settings
         return resolve_settings(self.optimum_problem, self.solver)
+
+    def newton(self, chunk):
+        """The group's :class:`~ocp_chained.optimal.continuation.NewtonContinuation`, reset for
+        a new ``chunk`` (a token), or None where its NLP does not qualify."""
+        if self._newton is None:
+            from ..optimal.continuation import NewtonContinuation, continuation_unavailable
+            coll = self.collocation
+            self._newton = False if continuation_unavailable(coll) else NewtonContinuation(coll)
+        if self._newton and self._newton_chunk is not chunk:
+            self._newton.reset()
+            self._newton_chunk = chunk
+        return self._newton or None
 
     @property
     def collocation(self):
@@ -219,13 +237,27 @@ def _at_x0(problem, x0):
     return point
 
 
-def watch_parent(parent):
-    """Pool initializer: end this worker when its parent process ``parent`` is gone (a killed
-    sweep must not leave workers behind; ``--resume`` starts new ones)."""
+def watch_parent(sweep_pid):
+    """Pool initializer: end this worker when the sweep process ``sweep_pid`` is gone (a killed
+    sweep must not leave workers behind; ``--resume`` starts new ones): when its own parent
+    changes (the sweep process, or the forkserver that forked it, which ends with the sweep
+    process) or ``sweep_pid`` no longer exists."""
     import os
+    parent = os.getppid()
+
+    def alive():
+        if os.getppid() != parent:
+            return False
+        try:
+            os.kill(sweep_pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:  # (exists, another user's: not ours, but not gone)
+            pass
+        return True
 
     def watch():
-        while os.getppid() == parent:
+        while alive():
             time.sleep(0.5)
         os._exit(1)
 
@@ -233,8 +265,13 @@ def watch_parent(parent):
 
 
 def prime(_=None):
-    """Import what :func:`run_chunk` needs (a worker does it while the parent validates)."""
-    from .. import analysis, compare, laws, optimal, riccati, simulate  # noqa: F401
+    """Import :data:`~ocp_chained.workers.WORKER_MODULES` (a worker does it while the parent
+    validates, unless its forkserver has)."""
+    import importlib
+
+    from ..workers import WORKER_MODULES
+    for name in WORKER_MODULES:
+        importlib.import_module(name)
     return True
 
 
@@ -264,7 +301,8 @@ def run_chunk(task):
 
 def _run_chunk(task):
     rows, arrays = [], {}
-    previous = None  # (point, group, solution) of the chunk's last converged optimum
+    chunk = object()  # this run of the chunk (the Newton continuations start afresh)
+    finished = []  # (coordinates, point, group, nlp vectors) of the chunk's converged optima
     for point in task["points"]:
         row = {"point": point["point"], "error": ""}
         try:
@@ -276,11 +314,13 @@ def _run_chunk(task):
             continue
         cost = None
         if task["optimum"]:
-            sol, warm = _optimum(group, problem, task, previous)
+            sol, warm = _optimum(group, problem, task, _nearest(finished, point, group), chunk)
             _optimal_row(row, sol, warm)
             if sol is not None and not isinstance(sol, str):
                 cost = sol.cost
-                previous = (point["point"], group, sol) if sol.converged else previous
+                if sol.converged:
+                    finished.append((np.asarray(point["coordinates"], dtype=float), point["point"], group,
+                                     SimpleNamespace(nlp=sol.nlp)))
                 if task["keep_trajectories"]:
                     arrays.update(_arrays(point["point"], "optimal", sol))
             elif isinstance(sol, str):
@@ -293,20 +333,35 @@ def _run_chunk(task):
     return {"chunk": task["chunk"], "rows": rows, "trajectories": arrays}
 
 
-def _optimum(group, problem, task, previous):
+def _nearest(finished, point, group):
+    """``(point, nlp holder)`` of the finished optimum of ``group`` nearest to ``point`` (L1
+    distance of the grid coordinates, to 9 decimals; of equals the latest), or None."""
+    here, best, found = np.asarray(point["coordinates"], dtype=float), np.inf, None
+    for coords, index, g, holder in reversed(finished):
+        distance = round(float(np.abs(coords - here).sum()), 9)
+        if g is group and distance < best:
+            best, found = distance, (index, holder)
+    return found
+
+
+def _optimum(group, problem, task, start, chunk):
     """``(solution or error text, warm-start point or -1)``: the optimum of the point's problem
     (of its segment on a sampled-data problem, always started cold there, as ``compare``
-    solves it)."""
+    solves it). From a finished neighbour ``start``: Newton continuation where the NLP
+    qualifies, else (or when it fails) Ipopt warm-started there, else Ipopt cold."""
     from ..optimal import solve_optimal
     try:
         if not group.fast_optimum(task["checks"]):
             return solve_optimal(_at_x0(group.optimum_problem, problem.x0), solver=task["solver"],
                                  convergence=task["checks"], indirect=task["checks"] and not group.sampled), -1
         coll = group.collocation
-        if previous is not None and previous[1] is group and not group.sampled:
-            sol = coll.solve(x0=problem.x0, warm_start=previous[2])
+        if start is not None and not group.sampled:
+            newton = group.newton(chunk)
+            sol = None if newton is None else newton.solve(problem.x0, start[1])
+            if sol is None:
+                sol = coll.solve(x0=problem.x0, warm_start=start[1])
             if sol.converged:
-                return sol, previous[0]
+                return sol, start[0]
         return coll.solve(x0=problem.x0), -1
     except Exception as exc:  # noqa: BLE001
         return f"optimal: {_why(exc)}", -1
@@ -315,11 +370,11 @@ def _optimum(group, problem, task, previous):
 def _optimal_row(row, sol, warm):
     if sol is None or isinstance(sol, str):
         row.update({f"optimal.{f}": np.nan for f in OPTIMAL_FIELDS})
-        row["optimal.status"], row["optimal.warm_start"] = "error", -1
+        row["optimal.status"], row["optimal.method"], row["optimal.warm_start"] = "error", "", -1
         return
     pmp = sol.pmp
     row.update({"optimal.status": sol.status, "optimal.cost": sol.cost,
-                "optimal.iterations": sol.iterations, "optimal.warm_start": warm,
+                "optimal.iterations": sol.iterations, "optimal.method": sol.method, "optimal.warm_start": warm,
                 "optimal.mesh_error": sol.mesh_error.get("estimate", np.nan),
                 "optimal.hamiltonian_spread": pmp.get("hamiltonian_spread", np.nan),
                 "optimal.stationarity_max": pmp.get("stationarity_max", np.nan),

@@ -244,6 +244,21 @@ class Grid:
     def columns(self):
         return [c for a in self.axes for c in a.columns]
 
+    def coordinates(self, point):
+        """The point's place in the grid for nearness (warm starts): per column its swept
+        value divided by the spread of that column's values along its axis (the value's
+        index along the axis where the values are not numbers)."""
+        out = []
+        for a, i in zip(self.axes, self.indices(point)):
+            try:
+                values = np.asarray(a.values, dtype=float).reshape(len(a.values), -1)
+            except (TypeError, ValueError):
+                out.append(float(i))
+                continue
+            spread = np.ptp(values, axis=0)
+            out.extend((values[i] / np.where(spread > 0, spread, 1.0)).tolist())
+        return out
+
 
 def make_grid(over, combine="product"):
     """A :class:`Grid` from ``over`` (``{key: SPEC or list}``), validated before any work.
