@@ -48,6 +48,15 @@ def test_spec_parser():
             parse_spec("k", bad)
 
 
+def test_grid_coordinates_scale_each_column_by_its_spread():
+    """Nearness for warm starts: a value over its column's spread, components of a vector key
+    each by their own, a constant column as is."""
+    grid = make_grid({"boundary.x0[0]": "linspace(-3,-1,3)", "horizon.tf": "[5,6,7,9]"})
+    assert grid.coordinates(0) == [-1.5, 1.25] and grid.coordinates(5) == [-1.0, 1.5]
+    z = make_grid({"boundary.x0": "[[1,2],[3,2]]"}, "zip")
+    assert z.coordinates(0) == [0.5, 2.0] and z.coordinates(1) == [1.5, 2.0]
+
+
 def test_grid_order_zip_and_components():
     grid = make_grid({"boundary.x0[0]": "[1,2]", "horizon.tf": "[5,6,7]"})
     assert grid.size == 6 and grid.columns == ["boundary.x0[0]", "horizon.tf"]

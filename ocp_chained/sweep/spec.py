@@ -18,6 +18,7 @@ Several keys form the product grid (row-major: the last key varies fastest) or, 
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -207,6 +208,17 @@ class Axis:
             return [f"{self.key}[{i}]" for i in range(len(first))]
         return [self.key]
 
+    @functools.cached_property
+    def scaled(self):
+        """``(len(values), n)``: each column of the values divided by its spread (where it has
+        one), or the values' indices where they are not numbers (:meth:`Grid.coordinates`)."""
+        try:
+            values = np.asarray(self.values, dtype=float).reshape(len(self.values), -1)
+        except (TypeError, ValueError):
+            return np.arange(len(self.values), dtype=float).reshape(-1, 1)
+        spread = np.ptp(values, axis=0)
+        return values / np.where(spread > 0, spread, 1.0)
+
 
 @dataclass(frozen=True)
 class Grid:
@@ -248,16 +260,7 @@ class Grid:
         """The point's place in the grid for nearness (warm starts): per column its swept
         value divided by the spread of that column's values along its axis (the value's
         index along the axis where the values are not numbers)."""
-        out = []
-        for a, i in zip(self.axes, self.indices(point)):
-            try:
-                values = np.asarray(a.values, dtype=float).reshape(len(a.values), -1)
-            except (TypeError, ValueError):
-                out.append(float(i))
-                continue
-            spread = np.ptp(values, axis=0)
-            out.extend((values[i] / np.where(spread > 0, spread, 1.0)).tolist())
-        return out
+        return [float(v) for a, i in zip(self.axes, self.indices(point)) for v in a.scaled[i]]
 
 
 def make_grid(over, combine="product"):
