@@ -63,7 +63,7 @@ def test_kkt_residual_equals_casadi(case):
     lam_sym, sigma_sym = ca.MX.sym("lam", nlp["g"].numel()), ca.MX.sym("sigma")
     ref = ca.Function("ref", [nlp["x"], nlp["p"], sigma_sym, lam_sym],
                       [ca.gradient(sigma_sym * nlp["f"] + ca.dot(lam_sym, nlp["g"]), nlp["x"]), nlp["g"], nlp["f"]])
-    mine = coll.derivative_functions["kkt_residual"]
+    mine = coll.kkt_residual()
     for seed in range(3):
         args = _points(coll, seed)
         for u, v in zip(mine(*args), ref(*args)):

@@ -92,7 +92,7 @@ from ..allocator import keep_freed_memory
 from ..fastcall import FastFunction
 from ..presets import resolve_settings
 from ..riccati import terminal_weight
-from .derivatives import assembled_derivatives
+from .derivatives import assembled_derivatives, assembled_kkt_residual
 from .mesh import MeshErrorEstimator, lagrange_basis
 from .pmp import PMPCheck, costates_from_multipliers
 from .solution import OptimalSolution
@@ -242,9 +242,9 @@ class Collocation:
     build_time : float
         Seconds spent building graphs and solvers so far.
     derivative_functions : dict or None
-        The assembled ``grad_f``, ``jac_g``, ``hess_lag`` (handed to Ipopt) and
-        ``kkt_residual`` Functions (:func:`~ocp_chained.optimal.derivatives.assembled_derivatives`),
-        or None with CasADi's own derivatives.
+        The assembled ``grad_f``, ``jac_g``, ``hess_lag`` Functions handed to Ipopt
+        (:func:`~ocp_chained.optimal.derivatives.assembled_derivatives`), or None with
+        CasADi's own derivatives.
     """
 
     def __init__(self, problem, settings=None, mesh=None, *, verbose=False, expand=False, derivatives="assembled"):
@@ -292,7 +292,8 @@ class Collocation:
         self.derivative_functions = (assembled_derivatives(self, graph) if derivatives == "assembled" and not expand
                                      else None)
         if self.derivative_functions is not None:
-            self._opts.update({k: self.derivative_functions[k] for k in ("grad_f", "jac_g", "hess_lag")})
+            self._opts.update(self.derivative_functions)
+        self._graph, self._kkt_residual = graph, None
         keep_freed_memory()  # Ipopt's per-iteration work space: no page faults (allocator.py)
         self._solver = ca.nlpsol("collocation", "ipopt", self._nlp, self._opts)
         # solves go through a buffer: no DM conversions of the NLP-sized vectors
@@ -557,6 +558,18 @@ class Collocation:
         stats = solver.stats()
         ipopt_status = str(stats.get("return_status", "unknown"))
         return self._solution(res, x0, ipopt_status, int(stats.get("iter_count", 0)), solve_time)
+
+    def kkt_residual(self):
+        """The assembled KKT residual Function ``(x, p, lam_f, lam_g) -> (grad_lag_x, g, f)``
+        (:func:`~ocp_chained.optimal.derivatives.assembled_kkt_residual`), made at the first
+        call; only with the assembled derivatives."""
+        if self.derivative_functions is None:
+            raise ValueError("kkt_residual: needs the assembled derivatives (derivatives='assembled', expand=False)")
+        if self._kkt_residual is None:
+            start = time.perf_counter()
+            self._kkt_residual = assembled_kkt_residual(self, self._graph)
+            self.build_time += time.perf_counter() - start
+        return self._kkt_residual
 
     def initial_state(self, x0=None):
         """``x0`` as a checked array (default: the problem's initial state)."""

@@ -102,7 +102,7 @@ class NewtonContinuation:
         import scipy.sparse as sp
         self.coll = coll
         fns = coll.derivative_functions
-        self._kkt = FastFunction(fns["kkt_residual"])
+        self._kkt = FastFunction(coll.kkt_residual())
         self._jac = FastFunction(fns["jac_g"], nonzeros=True)
         self._hess = FastFunction(fns["hess_lag"], nonzeros=True)
         Jsp, Hsp = fns["jac_g"].sparsity_out(1), fns["hess_lag"].sparsity_out(0)

@@ -15,16 +15,16 @@ that costs more than the sum of its parts. Here each part is differentiated once
 The values are scattered into the global sparse matrices by one constant sparse matrix
 (entries that two parts share, e.g. an interval's end state in its Hessian and in the next
 one's, are summed). The three Functions have the signatures ``nlpsol`` expects for its
-``grad_f``, ``jac_g`` and ``hess_lag`` options; a fourth, ``kkt_residual``, gives the
-gradient of the Lagrangian ``sigma f + lambda' g``, ``g`` and ``f`` in one evaluation
-(Newton continuation, :mod:`ocp_chained.optimal.continuation`).
+``grad_f``, ``jac_g`` and ``hess_lag`` options; :func:`assembled_kkt_residual`, built
+only where it is used, gives the gradient of the Lagrangian ``sigma f + lambda' g``, ``g``
+and ``f`` in one evaluation (Newton continuation, :mod:`ocp_chained.optimal.continuation`).
 """
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["assembled_derivatives"]
+__all__ = ["assembled_derivatives", "assembled_kkt_residual"]
 
 
 class _Scatter:
@@ -65,95 +65,97 @@ def _nonzeros(M):
     return ca.vertcat(*M.nonzeros()) if M.nnz() else ca.SX(0, 1), rows, cols
 
 
-def _local_parts(coll):
-    """The mesh-independent part: SX derivatives of one interval and of the terminal part,
-    with the (row, col) of their nonzeros in local numbering."""
+def _symbols(coll):
+    """SX symbols of one interval (``args``: start state, its variables, final time, the
+    normalised interval start and length, reference samples; ``z`` its NLP variables) and of
+    the terminal part, with the interval's and the terminal expressions."""
     p, nw, ng, npi, nh = coll.problem, coll._nw, coll._ng, coll._npath * coll.scheme.degree, coll._nh
-    fixed = np.flatnonzero(coll._fixed)
     free, nx, d = p.free_time, p.nx, coll.scheme.degree
-    F = coll._interval_function()
+    fixed = np.flatnonzero(coll._fixed)
     xs, w, tf = ca.SX.sym("xs", nx), ca.SX.sym("w", nw), ca.SX.sym("tf")
     sk, dsk, xd = ca.SX.sym("s"), ca.SX.sym("ds"), ca.SX.sym("xd", p.nxd * d)
     span = tf - p.t0
-    g, q, path = F(xs, w, p.t0 + span * sk, span * dsk, xd)
-    z = ca.vertcat(xs, w, tf) if free else ca.vertcat(xs, w)
-    lam, mu, sigma = ca.SX.sym("lam", ng), ca.SX.sym("mu", npi), ca.SX.sym("sigma")
+    g, q, path = coll._interval_function()(xs, w, p.t0 + span * sk, span * dsk, xd)
+    xT = ca.SX.sym("xT", nx)
+    phi = coll._terminal_cost(tf, xT)
+    hT = p.terminal_constraints(tf, xT) if nh else ca.SX(0, 1)
+    return {"args": [xs, w, tf, sk, dsk, xd], "z": ca.vertcat(xs, w, tf) if free else ca.vertcat(xs, w),
+            "g": g, "q": q, "path": path, "lam": ca.SX.sym("lam", ng), "mu": ca.SX.sym("mu", npi),
+            "sigma": ca.SX.sym("sigma"), "xT": xT, "tf": tf, "zT": ca.vertcat(xT, tf) if free else xT,
+            "phi": ca.SX(phi) if not isinstance(phi, ca.SX) else phi, "hT": hT,
+            "fixed_T": xT[fixed.tolist()] if fixed.size else ca.SX(0, 1), "nh": nh, "nfix": fixed.size}
+
+
+def _local_parts(coll):
+    """The mesh-independent part: SX derivatives of one interval and of the terminal part,
+    with the (row, col) of their nonzeros in local numbering."""
+    S = _symbols(coll)
+    z, g, q, path, sigma, lam, mu = (S[k] for k in ("z", "g", "q", "path", "sigma", "lam", "mu"))
     jac_nz, jr, jc = _nonzeros(ca.jacobian(ca.vertcat(g, path), z))
     grad_nz, gr, _ = _nonzeros(ca.gradient(q, z))
-    lagrangian = sigma * q + ca.dot(lam, g) + ca.dot(mu, path)
-    hess_nz, hr, hc = _nonzeros(ca.triu(ca.hessian(lagrangian, z)[0]))
-    lgrad_nz, lr, _ = _nonzeros(ca.gradient(lagrangian, z))
-    args = [xs, w, tf, sk, dsk, xd]
-    xT, nu = ca.SX.sym("xT", nx), ca.SX.sym("nu", nh)
-    phi = coll._terminal_cost(tf, xT)
-    phi = ca.SX(phi) if not isinstance(phi, ca.SX) else phi
-    hT = p.terminal_constraints(tf, xT) if nh else ca.SX(0, 1)
-    zT = ca.vertcat(xT, tf) if free else xT
-    tjac_nz, tjr, tjc = _nonzeros(ca.jacobian(ca.vertcat(xT[fixed.tolist()] if fixed.size else ca.SX(0, 1), hT), zT))
+    hess_nz, hr, hc = _nonzeros(ca.triu(ca.hessian(sigma * q + ca.dot(lam, g) + ca.dot(mu, path), z)[0]))
+    xT, tf, zT, phi, hT = (S[k] for k in ("xT", "tf", "zT", "phi", "hT"))
+    nu = ca.SX.sym("nu", S["nh"])
+    tjac_nz, tjr, tjc = _nonzeros(ca.jacobian(ca.vertcat(S["fixed_T"], hT), zT))
     tgrad_nz, tgr, _ = _nonzeros(ca.gradient(phi, zT))
     thess_nz, thr, thc = _nonzeros(ca.triu(ca.hessian(sigma * phi + ca.dot(nu, hT), zT)[0]))
-    # the terminal Lagrangian's gradient: multipliers of the fixed final states and of h
-    tmult = ca.SX.sym("tmult", fixed.size + nh)
-    tlgrad_nz, tlr, _ = _nonzeros(ca.gradient(
-        sigma * phi + ca.dot(tmult, ca.vertcat(xT[fixed.tolist()] if fixed.size else ca.SX(0, 1), hT)), zT))
+    args = S["args"]
     return {"first": ca.Function("interval_first_derivatives", args, [jac_nz, grad_nz]),
             "second": ca.Function("interval_hessian", args + [sigma, lam, mu], [hess_nz]),
             "terminal_first": ca.Function("terminal_first_derivatives", [xT, tf], [tjac_nz, tgrad_nz]),
             "terminal_second": ca.Function("terminal_hessian", [xT, tf, sigma, nu], [thess_nz]),
-            "residual": ca.Function("interval_kkt_residual", args + [sigma, lam, mu], [lgrad_nz, g, path, q]),
-            "terminal_residual": ca.Function("terminal_kkt_residual", [xT, tf, sigma, tmult], [tlgrad_nz, phi]),
-            "jac": (jr, jc), "grad": gr, "hess": (hr, hc), "tjac": (tjr, tjc), "tgrad": tgr, "thess": (thr, thc),
+            "jac": (jr, jc), "grad": gr, "hess": (hr, hc), "tjac": (tjr, tjc), "tgrad": tgr, "thess": (thr, thc)}
+
+
+def _local_residual_parts(coll):
+    """The mesh-independent part of the KKT residual: per interval the gradient of its
+    Lagrangian ``sigma q + lam'g + mu'path`` (with ``g``, ``path``, ``q``), at the end the
+    gradient of ``sigma phi + eta'(fixed x(T) - xf) + nu'h`` (with ``phi``)."""
+    S = _symbols(coll)
+    z, g, q, path, sigma, lam, mu = (S[k] for k in ("z", "g", "q", "path", "sigma", "lam", "mu"))
+    lgrad_nz, lr, _ = _nonzeros(ca.gradient(sigma * q + ca.dot(lam, g) + ca.dot(mu, path), z))
+    xT, tf, zT, phi = (S[k] for k in ("xT", "tf", "zT", "phi"))
+    tmult = ca.SX.sym("tmult", S["nfix"] + S["nh"])  # multipliers of the fixed final states and of h
+    tlgrad_nz, tlr, _ = _nonzeros(ca.gradient(sigma * phi + ca.dot(tmult, ca.vertcat(S["fixed_T"], S["hT"])), zT))
+    return {"residual": ca.Function("interval_kkt_residual", S["args"] + [sigma, lam, mu], [lgrad_nz, g, path, q]),
+            "terminal": ca.Function("terminal_kkt_residual", [xT, tf, sigma, tmult], [tlgrad_nz, phi]),
             "lgrad": lr, "tlgrad": tlr}
 
 
-def assembled_derivatives(coll, graph):
-    """``{"grad_f", "jac_g", "hess_lag", "kkt_residual"}`` Functions of the NLP of ``coll``.
+class _Assembly:
+    """Where each interval's and the terminal part's local entries go in the NLP (columns of
+    their variables, rows of their constraints), its MX symbols and the mapped arguments."""
 
-    Parameters
-    ----------
-    coll : Collocation
-        Being built: its problem, scheme, mesh and layout.
-    graph : dict
-        The NLP's MX graph pieces (``x``, ``p``, ``f``, ``g``, ``W``, ``XS``, ``XD``,
-        ``tf``, ``XT``) from :meth:`Collocation._build_nlp`.
-    """
-    p, N, nw = coll.problem, coll.N, coll._nw
-    free = p.free_time
-    end = np.array(coll._end_rows(), int)
-    fixed = np.flatnonzero(coll._fixed)
-    ng, npi, nh, nfix = coll._ng, coll._npath * coll.scheme.degree, coll._nh, fixed.size
-    nV = nw * N + (1 if free else 0)
-    nG = ng * N + nfix + nh + npi * N
-    path0 = ng * N + nfix + nh
-    itf = nV - 1
-    local = coll.problem_part("derivatives", lambda: _local_parts(coll))
-    (jr, jc), gr, (hr, hc) = local["jac"], local["grad"], local["hess"]
-    (tjr, tjc), tgr, (thr, thc) = local["tjac"], local["tgrad"], local["thess"]
+    def __init__(self, coll, graph):
+        p, N, nw = coll.problem, coll.N, coll._nw
+        free = p.free_time
+        end = np.array(coll._end_rows(), int)
+        nfix = int(coll._fixed.sum())
+        ng, npi, nh = coll._ng, coll._npath * coll.scheme.degree, coll._nh
+        self.N, self.ng, self.npi, self.nfix, self.nh = N, ng, npi, nfix, nh
+        self.nV = nV = nw * N + (1 if free else 0)
+        self.nG = ng * N + nfix + nh + npi * N
+        path0 = ng * N + nfix + nh
+        itf = nV - 1
+        # local variable -> global column, per interval (-1: the parameter x0 of interval 0)
+        k = np.arange(N)[:, None]
+        cols_xs = np.where(k > 0, (k - 1) * nw + end[None, :], -1)
+        self.cols = np.hstack([cols_xs, k * nw + np.arange(nw)[None, :]] + ([np.full((N, 1), itf)] if free else []))
+        self.rows = np.where(np.arange(ng + npi)[None, :] < ng, k * ng + np.arange(ng + npi)[None, :],
+                             path0 + k * npi + np.arange(ng + npi)[None, :] - ng)
+        self.colT = np.concatenate([(N - 1) * nw + end] + ([np.array([itf])] if free else []))
+        self.rowT = ng * N + np.arange(nfix + nh)
+        # the NLP's symbols
+        self.V, self.P = graph["x"], graph["p"]
+        self.sigma, self.lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.nG)
+        self.LAM = ca.reshape(self.lam_g[:ng * N], ng, N)
+        self.MU = ca.reshape(self.lam_g[path0:path0 + npi * N], npi, N) if npi else ca.MX(0, N)
+        self.TF = graph["tf"] if free else p.tf
+        s = coll._s
+        self.at = [graph["XS"], graph["W"], self.TF, ca.DM(s[:-1]).T, ca.DM(np.diff(s)).T, graph["XD"]]
+        self.XT = graph["XT"]
 
-    # local variable -> global column, per interval (-1: the parameter x0 of interval 0)
-    k = np.arange(N)[:, None]
-    cols_xs = np.where(k > 0, (k - 1) * nw + end[None, :], -1)
-    cols = np.hstack([cols_xs, k * nw + np.arange(nw)[None, :]] + ([np.full((N, 1), itf)] if free else []))
-    rows = np.where(np.arange(ng + npi)[None, :] < ng, k * ng + np.arange(ng + npi)[None, :],
-                    path0 + k * npi + np.arange(ng + npi)[None, :] - ng)
-    colT = np.concatenate([(N - 1) * nw + end] + ([np.array([itf])] if free else []))
-    rowT = ng * N + np.arange(nfix + nh)
-
-    # -- the NLP's symbols ---------------------------------------------------------------
-    V, P = graph["x"], graph["p"]
-    sigma_in, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", nG)
-    LAM = ca.reshape(lam_g[:ng * N], ng, N)
-    MU = ca.reshape(lam_g[path0:path0 + npi * N], npi, N) if npi else ca.MX(0, N)
-    NU = lam_g[ng * N + nfix:ng * N + nfix + nh]
-    TF = graph["tf"] if free else p.tf
-    s = coll._s
-    at = [graph["XS"], graph["W"], TF, ca.DM(s[:-1]).T, ca.DM(np.diff(s)).T, graph["XD"]]
-    J_all, G_all = local["first"].map(N)(*at)
-    H_all = local["second"].map(N)(*at, sigma_in, LAM, MU)
-    tJ, tG = local["terminal_first"](graph["XT"], TF)
-    tH = local["terminal_second"](graph["XT"], TF, sigma_in, NU)
-
-    def scatter(nrow, ncol, local_rc, terminal_rc, values, upper=False, dense=False):
+    def scatter(self, nrow, ncol, local_rc, terminal_rc, values, upper=False, dense=False):
         """One sparse matrix from the intervals' nonzeros (``(N, nloc)`` rows and columns),
         then the terminal part's, in the order of ``values``."""
         (r, c), (tr, tc) = local_rc, terminal_rc
@@ -163,25 +165,64 @@ def assembled_derivatives(coll, graph):
         S.add(tr, tc, n_local + np.arange(tr.size))
         return S.matrix(values, n_local + tr.size, upper=upper, dense=dense)
 
+    def vector(self, local_rows, terminal_rows, values):
+        """A dense gradient (``nV`` x 1) from the intervals' entries at their local variables
+        ``local_rows``, then the terminal part's at ``terminal_rows``."""
+        return self.scatter(self.nV, 1, (self.cols[:, local_rows], np.zeros((self.N, local_rows.size), int)),
+                            (self.colT[terminal_rows], np.zeros(terminal_rows.size, int)), values, dense=True)
+
+
+def assembled_derivatives(coll, graph):
+    """``{"grad_f", "jac_g", "hess_lag"}`` Functions of the NLP of ``coll``.
+
+    Parameters
+    ----------
+    coll : Collocation
+        Being built: its problem, scheme, mesh and layout.
+    graph : dict
+        The NLP's MX graph pieces (``x``, ``p``, ``f``, ``g``, ``W``, ``XS``, ``XD``,
+        ``tf``, ``XT``) from :meth:`Collocation._build_nlp`.
+    """
+    A = _Assembly(coll, graph)
+    local = coll.problem_part("derivatives", lambda: _local_parts(coll))
+    (jr, jc), gr, (hr, hc) = local["jac"], local["grad"], local["hess"]
+    (tjr, tjc), tgr, (thr, thc) = local["tjac"], local["tgrad"], local["thess"]
+    J_all, G_all = local["first"].map(A.N)(*A.at)
+    H_all = local["second"].map(A.N)(*A.at, A.sigma, A.LAM, A.MU)
+    tJ, tG = local["terminal_first"](A.XT, A.TF)
+    ng, N = A.ng, A.N
+    tH = local["terminal_second"](A.XT, A.TF, A.sigma, A.lam_g[ng * N + A.nfix:ng * N + A.nfix + A.nh])
     # global (row, col) of every interval's nonzeros: rows[k, local row], cols[k, local col]
-    jac = scatter(nG, nV, (rows[:, jr], cols[:, jc]), (rowT[tjr], colT[tjc]),
-                  ca.vertcat(ca.vec(J_all), tJ))
-    grad = scatter(nV, 1, (cols[:, gr], np.zeros((N, gr.size), int)), (colT[tgr], np.zeros(tgr.size, int)),
-                   ca.vertcat(ca.vec(G_all), tG), dense=True)
-    hess = scatter(nV, nV, (cols[:, hr], cols[:, hc]), (colT[thr], colT[thc]),
-                   ca.vertcat(ca.vec(H_all), tH), upper=True)
-    # the KKT residual (gradient of the Lagrangian, constraints) for Newton continuation
-    lr, tlr = local["lgrad"], local["tlgrad"]
-    L_all, Gk, PATHk, Qk = local["residual"].map(N)(*at, sigma_in, LAM, MU)
-    tL, tPhi = local["terminal_residual"](graph["XT"], TF, sigma_in, lam_g[ng * N:ng * N + nfix + nh])
-    grad_lag = scatter(nV, 1, (cols[:, lr], np.zeros((N, lr.size), int)), (colT[tlr], np.zeros(tlr.size, int)),
-                       ca.vertcat(ca.vec(L_all), tL), dense=True)
-    g = ca.vertcat(ca.vec(Gk), graph["g_terminal"], ca.vec(PATHk) if npi else ca.MX(0, 1))
+    jac = A.scatter(A.nG, A.nV, (A.rows[:, jr], A.cols[:, jc]), (A.rowT[tjr], A.colT[tjc]),
+                    ca.vertcat(ca.vec(J_all), tJ))
+    grad = A.vector(gr, tgr, ca.vertcat(ca.vec(G_all), tG))
+    hess = A.scatter(A.nV, A.nV, (A.cols[:, hr], A.cols[:, hc]), (A.colT[thr], A.colT[thc]),
+                     ca.vertcat(ca.vec(H_all), tH), upper=True)
+    V, P = A.V, A.P
     return {
         "grad_f": ca.Function("nlp_grad_f", [V, P], [graph["f"], grad], ["x", "p"], ["f", "grad_f_x"]),
         "jac_g": ca.Function("nlp_jac_g", [V, P], [graph["g"], jac], ["x", "p"], ["g", "jac_g_x"]),
-        "hess_lag": ca.Function("nlp_hess_l", [V, P, sigma_in, lam_g], [hess],
+        "hess_lag": ca.Function("nlp_hess_l", [V, P, A.sigma, A.lam_g], [hess],
                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
-        "kkt_residual": ca.Function("nlp_kkt_residual", [V, P, sigma_in, lam_g], [grad_lag, g, ca.sum2(Qk) + tPhi],
-                                    ["x", "p", "lam_f", "lam_g"], ["grad_lag_x", "g", "f"]),
     }
+
+
+def assembled_kkt_residual(coll, graph):
+    """The Function ``(x, p, lam_f, lam_g) -> (grad_lag_x, g, f)`` of the NLP of ``coll``: the
+    gradient of its Lagrangian ``lam_f f + lam_g' g``, the constraints and the objective, in
+    one evaluation (Newton continuation, :mod:`ocp_chained.optimal.continuation`).
+
+    Parameters
+    ----------
+    coll, graph
+        As for :func:`assembled_derivatives` (``graph`` with ``g_terminal``).
+    """
+    A = _Assembly(coll, graph)
+    local = coll.problem_part("kkt_residual", lambda: _local_residual_parts(coll))
+    ng, N = A.ng, A.N
+    L_all, Gk, PATHk, Qk = local["residual"].map(N)(*A.at, A.sigma, A.LAM, A.MU)
+    tL, tPhi = local["terminal"](A.XT, A.TF, A.sigma, A.lam_g[ng * N:ng * N + A.nfix + A.nh])
+    grad_lag = A.vector(local["lgrad"], local["tlgrad"], ca.vertcat(ca.vec(L_all), tL))
+    g = ca.vertcat(ca.vec(Gk), graph["g_terminal"], ca.vec(PATHk) if A.npi else ca.MX(0, 1))
+    return ca.Function("nlp_kkt_residual", [A.V, A.P, A.sigma, A.lam_g], [grad_lag, g, ca.sum2(Qk) + tPhi],
+                       ["x", "p", "lam_f", "lam_g"], ["grad_lag_x", "g", "f"])
