@@ -450,7 +450,7 @@ def build_parser():
                    help="certify every optimum (mesh convergence, indirect check; slow: no warm starts)")
     p.add_argument("--chunk-size", type=int, metavar="K",
                    help="points per task (default: a sixteenth of the grid within 1..64; with the optimum "
-                        "at least 50, or the whole grid: each chunk's first optimum starts cold)")
+                        "at least 50 or half the grid: each chunk's first optimum starts cold)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--report", action="store_true",
                    help="then write the sweep's page, sweep.html, into the sub-folder 'report' of --out "

@@ -100,10 +100,11 @@ def test_acceptance_equals_separate_solves_and_compares(acceptance):
     problem, result = acceptance
     a = result.arrays()
     assert list(a["point"]) == list(range(25)) and result.computed == 25
-    # one chunk (an optimum sweep's default: at least 50 points, or the grid): the first optimum
-    # by Ipopt cold, the 24 others by Newton continuation from their nearest finished point
-    assert result.meta["chunk_size"] == 25 and (a["optimal.warm_start"] >= 0).sum() == 24
-    assert list(a["optimal.method"]) == ["ipopt"] + ["newton"] * 24
+    # two chunks (an optimum sweep's default: at least 50 points, or half the grid): the first
+    # optimum of each by Ipopt cold, the 23 others by Newton continuation from their nearest
+    # finished point of the chunk
+    assert result.meta["chunk_size"] == 13 and (a["optimal.warm_start"] >= 0).sum() == 23
+    assert list(a["optimal.method"]) == ["ipopt"] + ["newton"] * 12 + ["ipopt"] + ["newton"] * 11
     riccati = solve_riccati(problem)  # the same for every initial state
     worst = {}
     for i in range(25):
@@ -156,6 +157,25 @@ def test_parameter_sweep_of_hybrid_laws_equals_compare(tmp_path):
         for name, res in comp.laws.items():
             for field in ("cost", "gap", "residue_l2", "final_error", "peak_input"):
                 assert a[f"{name}.{field}"][i] == pytest.approx(getattr(res.metrics, field), rel=1e-9, abs=0)
+
+
+def test_a_parameter_sweep_starts_each_optimum_from_the_neighbouring_value():
+    """A swept model parameter: one NLP per value, all of one layout, so each optimum but the
+    chunk's first starts from the previous value's (Newton), with J* as a cold solve's."""
+    from ocp_chained.sweep import _task, runner, task_settings
+    from ocp_chained.sweep.spec import make_grid
+
+    problem = oc.load_problem("unicycle_switching")
+    grid = make_grid({"model.params.p1": "[0.9, 1.0, 1.1]"})
+    x0s = np.tile(problem.x0, (3, 1))
+    rows = runner.run_chunk(_task(task_settings(problem, [], True, "default", False, False), grid, 0, 3, x0s,
+                                  problem))["rows"]
+    assert [r["optimal.warm_start"] for r in rows] == [-1, 0, 1]
+    assert [r["optimal.method"] for r in rows] == ["ipopt", "newton", "newton"]
+    for row, p1 in zip(rows, (0.9, 1.0, 1.1)):
+        cold = oc.solve_optimal(oc.load_problem("unicycle_switching", {"model.params.p1": p1}))
+        assert row["optimal.status"] == cold.status == "optimal"
+        assert row["optimal.cost"] == pytest.approx(cold.cost, rel=1e-9, abs=0)
 
 
 def test_a_failed_warm_start_is_retried_cold(monkeypatch):

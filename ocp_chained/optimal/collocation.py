@@ -307,6 +307,12 @@ class Collocation:
         self.build_time = time.perf_counter() - start
 
     @property
+    def layout(self):
+        """The key of the NLP's variables (dimensions, scheme, degree, mesh in normalised
+        time): a solution's ``nlp["layout"]``, which a warm start must match."""
+        return self._layout
+
+    @property
     def normalised_mesh(self):
         """Interval boundaries in normalised time ``s = (t - t0) / (tf - t0)`` in ``[0, 1]``."""
         return self._s.copy()

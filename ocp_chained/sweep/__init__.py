@@ -79,18 +79,19 @@ _SAMPLED_DESCRIPTIONS = {
 
 
 OPTIMUM_CHUNK = 50
-"""Default least points per chunk of an optimum sweep: a chunk's first optimum starts cold
-(about 5 times the cost of a Newton-continued one on ``car_tracking``), the others from
-their nearest finished neighbour in the chunk."""
+"""Default least points per chunk of an optimum sweep (or half the grid, if less): a chunk's
+first optimum starts cold (about 5 times the cost of a Newton-continued one on
+``car_tracking``), the others from their nearest finished neighbour in the chunk."""
 
 
 def chunk_size_for(n_points, optimum=False):
     """The default chunk size: a function of the number of points (and of whether the optimum
     is solved) only, never of the workers, so that the warm-start neighbours, and hence the
-    rows, do not depend on the executor: ``ceil(n / 16)`` within ``[1, 64]``, for an optimum
-    sweep at least :data:`OPTIMUM_CHUNK` (or all the points)."""
+    rows, do not depend on the executor: ``ceil(n / 16)`` within ``[1, 64]``; for an optimum
+    sweep at least :data:`OPTIMUM_CHUNK` or half the grid, whichever is less (two chunks at
+    least, for two workers)."""
     size = max(1, min(64, math.ceil(n_points / 16)))
-    return max(size, min(n_points, OPTIMUM_CHUNK)) if optimum else size
+    return max(size, min(OPTIMUM_CHUNK, math.ceil(n_points / 2))) if optimum else size
 
 
 def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None, combine="product",

@@ -21,11 +21,12 @@ with the same functions (``solve_riccati``, ``make_problem_law``, ``undefined_la
   and observer start (laws whose observer or gains use ``x0``, e.g. the LTV observer of
   ``ofso``, are rebuilt per point).
 - **Warm starts.** Within a chunk, each optimum starts from the nearest converged optimum
-  of the chunk (same group; nearest in the grid coordinates, :meth:`Grid.coordinates
-  <ocp_chained.sweep.spec.Grid.coordinates>`): by Newton continuation on the KKT equations
-  (:mod:`ocp_chained.optimal.continuation`) where the NLP has only equality constraints and
-  no bounds, else, or when that does not converge, by Ipopt warm-started there (primal-
-  dual); one that does not converge is retried cold. Chunks are fixed by point index and
+  of the chunk whose NLP has the same layout (the same group, or another value of a swept
+  parameter or horizon on the same mesh; nearest in the grid coordinates,
+  :meth:`Grid.coordinates <ocp_chained.sweep.spec.Grid.coordinates>`): by Newton
+  continuation on the KKT equations (:mod:`ocp_chained.optimal.continuation`) where the
+  NLP has only equality constraints and no bounds, else, or when that does not converge,
+  by Ipopt warm-started there (primal-dual); one that does not converge is retried cold. Chunks are fixed by point index and
   run in point order, so the start, and the result, does not depend on which worker runs
   what. With ``checks`` or a preset that refines the mesh, each point is a plain
   :func:`~ocp_chained.solve_optimal` (cold).
@@ -314,13 +315,13 @@ def _run_chunk(task):
             continue
         cost = None
         if task["optimum"]:
-            sol, warm = _optimum(group, problem, task, _nearest(finished, point, group), chunk)
+            sol, warm = _optimum(group, problem, task, finished, point, chunk)
             _optimal_row(row, sol, warm)
             if sol is not None and not isinstance(sol, str):
                 cost = sol.cost
                 if sol.converged:
-                    finished.append((np.asarray(point["coordinates"], dtype=float), point["point"], group,
-                                     SimpleNamespace(nlp=sol.nlp)))
+                    finished.append((np.asarray(point["coordinates"], dtype=float), point["point"],
+                                     sol.nlp["layout"], SimpleNamespace(nlp=sol.nlp)))
                 if task["keep_trajectories"]:
                     arrays.update(_arrays(point["point"], "optimal", sol))
             elif isinstance(sol, str):
@@ -333,29 +334,33 @@ def _run_chunk(task):
     return {"chunk": task["chunk"], "rows": rows, "trajectories": arrays}
 
 
-def _nearest(finished, point, group):
-    """``(point, nlp holder)`` of the finished optimum of ``group`` nearest to ``point`` (L1
-    distance of the grid coordinates, to 9 decimals; of equals the latest), or None."""
+def _nearest(finished, point, layout):
+    """``(point, nlp holder)`` of the finished optimum of an NLP of ``layout`` nearest to
+    ``point`` (L1 distance of the grid coordinates, to 9 decimals; of equals the latest), or
+    None."""
     here, best, found = np.asarray(point["coordinates"], dtype=float), np.inf, None
-    for coords, index, g, holder in reversed(finished):
+    for coords, index, their_layout, holder in reversed(finished):
         distance = round(float(np.abs(coords - here).sum()), 9)
-        if g is group and distance < best:
+        if their_layout == layout and distance < best:
             best, found = distance, (index, holder)
     return found
 
 
-def _optimum(group, problem, task, start, chunk):
+def _optimum(group, problem, task, finished, point, chunk):
     """``(solution or error text, warm-start point or -1)``: the optimum of the point's problem
     (of its segment on a sampled-data problem, always started cold there, as ``compare``
-    solves it). From a finished neighbour ``start``: Newton continuation where the NLP
-    qualifies, else (or when it fails) Ipopt warm-started there, else Ipopt cold."""
+    solves it). From the nearest finished optimum of an NLP of the same layout (this group's,
+    or that of another value of a swept parameter or horizon: the same variables): Newton
+    continuation where the NLP qualifies, else (or when it fails) Ipopt warm-started there,
+    else Ipopt cold."""
     from ..optimal import solve_optimal
     try:
         if not group.fast_optimum(task["checks"]):
             return solve_optimal(_at_x0(group.optimum_problem, problem.x0), solver=task["solver"],
                                  convergence=task["checks"], indirect=task["checks"] and not group.sampled), -1
         coll = group.collocation
-        if start is not None and not group.sampled:
+        start = None if group.sampled else _nearest(finished, point, coll.layout)
+        if start is not None:
             newton = group.newton(chunk)
             sol = None if newton is None else newton.solve(problem.x0, start[1])
             if sol is None:
