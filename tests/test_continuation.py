@@ -77,6 +77,8 @@ def test_a_continuation_that_does_not_converge_returns_none(car, monkeypatch):
     assert newton.solve(_x0(car, i2=3.1), start) is None  # converged, but not a certified minimum
     monkeypatch.undo()
     assert newton.solve(_x0(car, i2=3.1), start).status == "optimal"  # (after a failure: a fresh start)
+    bad = type("Start", (), {"nlp": dict(start.nlp, x=np.full_like(start.nlp["x"], np.nan))})()
+    assert newton.solve(_x0(car, i2=3.1), bad) is None  # a start that is not finite: no solution, no NaN
 
 
 def test_where_it_cannot_serve():

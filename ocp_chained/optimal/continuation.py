@@ -190,6 +190,7 @@ class NewtonContinuation:
         found = self._newton(args["p"], args["lbg"], np.array(nlp["x"], dtype=float),
                              np.array(nlp["lam_g"], dtype=float))
         if found is None:
+            self.reset()  # (the last factorisation may be far from anything: the next call makes one)
             return None
         w, lam, steps = found
         res = {"x": w, "lam_x": np.zeros(w.size), "lam_g": lam, "f": self._f}  # (f at the last residual's point)
@@ -199,6 +200,8 @@ class NewtonContinuation:
         """``(w, lam, steps)`` at the parameters ``P`` from ``(w, lam)``, or None."""
         tol, n = float(self.coll.settings.tol), self.n
         r, error = self._residual(w, P, lam, target)
+        if not np.isfinite(error):
+            return None
         steps = 0
         stale = not self._factorised
         certified = False  # the inertia of a factorisation of this call near the solution
@@ -218,8 +221,6 @@ class NewtonContinuation:
                 return None
             stale = new_error > CONTRACTION * error
             error = new_error
-        if not certified:  # the inertia at the converged point (and the next call's tangent)
-            if not self._factorise(w, P, lam) or not self._inertia_ok():
-                self.reset()
-                return None
+        if not certified and not (self._factorise(w, P, lam) and self._inertia_ok()):
+            return None  # (the inertia at the converged point; its factorisation the next call's tangent)
         return w, lam, steps
