@@ -817,11 +817,11 @@ class Problem:
             bad = np.argwhere(~np.isfinite(ud))
             if bad.size:
                 raise ProblemError(f"reference.u[{bad[0][0]}]", f"is not finite at t = {times[bad[0][1]]:g}")
-        x0 = np.repeat(self.x0.reshape(-1, 1), times.size, axis=1)
-        f = np.asarray(fns["dynamics"](times.reshape(1, -1), x0, u0, xd))
-        checks = [("cost.lagrange" if self.general_lagrange else "cost", np.asarray(fns["lagrange"](times.reshape(1, -1), x0, u0)))]
+        T, x0 = times.reshape(1, -1), np.repeat(self.x0.reshape(-1, 1), times.size, axis=1)
+        f = np.asarray(fns["dynamics"](T, x0, u0, xd))
+        checks = [("cost.lagrange" if self.general_lagrange else "cost", np.asarray(fns["lagrange"](T, x0, u0)))]
         if self.path is not None:
-            checks.append(("constraints.path", np.asarray(fns["path"](times.reshape(1, -1), x0, u0))))
+            checks.append(("constraints.path", np.asarray(fns["path"](T, x0, u0))))
         for k, t in enumerate(times):  # (the first time at which something is not finite)
             bad = np.flatnonzero(~np.isfinite(f[:, k]))
             if bad.size:

@@ -14,8 +14,7 @@ from __future__ import annotations
 __all__ = ["WORKER_MODULES", "context", "start"]
 
 WORKER_MODULES = ("ocp_chained.sweep.runner", "ocp_chained.analysis", "ocp_chained.compare", "ocp_chained.laws",
-                  "ocp_chained.optimal", "ocp_chained.optimal.continuation", "ocp_chained.riccati",
-                  "ocp_chained.simulate")
+                  "ocp_chained.optimal", "ocp_chained.riccati", "ocp_chained.simulate")
 """What a sweep worker runs (:func:`ocp_chained.sweep.runner.run_chunk`) imports."""
 
 

@@ -303,7 +303,10 @@ class Collocation:
         self._pmp = PMPCheck(problem, N, d)
         self._estimator = self.problem_part("mesh_error", lambda: MeshErrorEstimator(problem, sc))
         self._layout = self._layout_key()
-        self._nlp_bounds = None
+        # lbx, ubx, lbg, ubg: they do not change (made once, read-only)
+        self._nlp_bounds = dict(zip(("lbx", "ubx", "lbg", "ubg"), (*self._bounds(), *self._constraint_bounds())))
+        for a in self._nlp_bounds.values():
+            a.flags.writeable = False
         self.build_time = time.perf_counter() - start
 
     @property
@@ -592,10 +595,6 @@ class Collocation:
         params = [x0, p.xf[self._fixed] if self._fixed.any() else np.zeros(0)]
         if p.uses_reference_state:
             params.append(self._xdc.reshape(self.N, -1).ravel())
-        if self._nlp_bounds is None:  # (they do not change: made once, read-only)
-            self._nlp_bounds = dict(zip(("lbx", "ubx", "lbg", "ubg"), (*self._bounds(), *self._constraint_bounds())))
-            for a in self._nlp_bounds.values():
-                a.flags.writeable = False
         return {"p": np.concatenate(params), **self._nlp_bounds}
 
     def _warm_solver(self):
@@ -630,7 +629,7 @@ class Collocation:
         xc, uc, xe = self._unpack(w)
         violation = _bound_violation(p, xc, uc, xe)
         if violation:  # Ipopt's last step may cross a bound by round-off: report the bounded point
-            w = np.clip(w, *self._bounds())
+            w = np.clip(w, self._nlp_bounds["lbx"], self._nlp_bounds["ubx"])
             xc, uc, xe = self._unpack(w)
         LG = lam_g[:self._ng * N].reshape(N, self._ng)
         mu = LG[:, :nx * d].reshape(N, d, nx)

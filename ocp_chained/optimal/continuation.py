@@ -80,8 +80,8 @@ def continuation_unavailable(coll):
         return "it needs the assembled derivatives (derivatives='assembled', expand=False)"
     if coll._npath:
         return "the problem has path constraints (inequalities)"
-    lbx, ubx = coll._bounds()
-    if np.isfinite(lbx).any() or np.isfinite(ubx).any():
+    bounds = coll.nlp_arguments(coll.problem.x0)
+    if np.isfinite(bounds["lbx"]).any() or np.isfinite(bounds["ubx"]).any():
         return "the NLP has bounded variables (state, input or final-time bounds)"
     return None
 

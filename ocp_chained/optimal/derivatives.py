@@ -132,7 +132,7 @@ class _Assembly:
         end = np.array(coll._end_rows(), int)
         nfix = int(coll._fixed.sum())
         ng, npi, nh = coll._ng, coll._npath * coll.scheme.degree, coll._nh
-        self.N, self.ng, self.npi, self.nfix, self.nh = N, ng, npi, nfix, nh
+        self.N, self.npi, self.nfix = N, npi, nfix
         self.nV = nV = nw * N + (1 if free else 0)
         self.nG = ng * N + nfix + nh + npi * N
         path0 = ng * N + nfix + nh
@@ -149,6 +149,7 @@ class _Assembly:
         self.V, self.P = graph["x"], graph["p"]
         self.sigma, self.lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.nG)
         self.LAM = ca.reshape(self.lam_g[:ng * N], ng, N)
+        self.terminal_lam = self.lam_g[ng * N:ng * N + nfix + nh]  # the fixed final states', then h's
         self.MU = ca.reshape(self.lam_g[path0:path0 + npi * N], npi, N) if npi else ca.MX(0, N)
         self.TF = graph["tf"] if free else p.tf
         s = coll._s
@@ -190,8 +191,7 @@ def assembled_derivatives(coll, graph):
     J_all, G_all = local["first"].map(A.N)(*A.at)
     H_all = local["second"].map(A.N)(*A.at, A.sigma, A.LAM, A.MU)
     tJ, tG = local["terminal_first"](A.XT, A.TF)
-    ng, N = A.ng, A.N
-    tH = local["terminal_second"](A.XT, A.TF, A.sigma, A.lam_g[ng * N + A.nfix:ng * N + A.nfix + A.nh])
+    tH = local["terminal_second"](A.XT, A.TF, A.sigma, A.terminal_lam[A.nfix:])
     # global (row, col) of every interval's nonzeros: rows[k, local row], cols[k, local col]
     jac = A.scatter(A.nG, A.nV, (A.rows[:, jr], A.cols[:, jc]), (A.rowT[tjr], A.colT[tjc]),
                     ca.vertcat(ca.vec(J_all), tJ))
@@ -219,9 +219,8 @@ def assembled_kkt_residual(coll, graph):
     """
     A = _Assembly(coll, graph)
     local = coll.problem_part("kkt_residual", lambda: _local_residual_parts(coll))
-    ng, N = A.ng, A.N
-    L_all, Gk, PATHk, Qk = local["residual"].map(N)(*A.at, A.sigma, A.LAM, A.MU)
-    tL, tPhi = local["terminal"](A.XT, A.TF, A.sigma, A.lam_g[ng * N:ng * N + A.nfix + A.nh])
+    L_all, Gk, PATHk, Qk = local["residual"].map(A.N)(*A.at, A.sigma, A.LAM, A.MU)
+    tL, tPhi = local["terminal"](A.XT, A.TF, A.sigma, A.terminal_lam)
     grad_lag = A.vector(local["lgrad"], local["tlgrad"], ca.vertcat(ca.vec(L_all), tL))
     g = ca.vertcat(ca.vec(Gk), graph["g_terminal"], ca.vec(PATHk) if A.npi else ca.MX(0, 1))
     return ca.Function("nlp_kkt_residual", [A.V, A.P, A.sigma, A.lam_g], [grad_lag, g, ca.sum2(Qk) + tPhi],

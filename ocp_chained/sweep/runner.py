@@ -26,9 +26,9 @@ with the same functions (``solve_riccati``, ``make_problem_law``, ``undefined_la
   :meth:`Grid.coordinates <ocp_chained.sweep.spec.Grid.coordinates>`): by Newton
   continuation on the KKT equations (:mod:`ocp_chained.optimal.continuation`) where the
   NLP has only equality constraints and no bounds, else, or when that does not converge,
-  by Ipopt warm-started there (primal-dual); one that does not converge is retried cold. Chunks are fixed by point index and
-  run in point order, so the start, and the result, does not depend on which worker runs
-  what. With ``checks`` or a preset that refines the mesh, each point is a plain
+  by Ipopt warm-started there (primal-dual); one that does not converge is retried cold.
+  Chunks are fixed by point index and run in point order, so the start, and the result,
+  does not depend on which worker runs what. With ``checks`` or a preset that refines the mesh, each point is a plain
   :func:`~ocp_chained.solve_optimal` (cold).
 - **Sampled-data problems** (``[simulation] integrator = "fixed"``): each point is what
   ``compare`` does there (:mod:`~ocp_chained.compare_sampled`, without its sample-time
@@ -72,6 +72,7 @@ def law_fields(sampled):
     """A law's fields on a sampled-data problem (:data:`SAMPLED_LAW_FIELDS`) or another one
     (:data:`LAW_FIELDS`)."""
     return SAMPLED_LAW_FIELDS if sampled else LAW_FIELDS
+
 
 _GROUPS = OrderedDict()
 _LOCK = threading.Lock()
@@ -303,7 +304,7 @@ def run_chunk(task):
 def _run_chunk(task):
     rows, arrays = [], {}
     chunk = object()  # this run of the chunk (the Newton continuations start afresh)
-    finished = []  # (coordinates, point, group, nlp vectors) of the chunk's converged optima
+    finished = []  # (coordinates, point, NLP layout, nlp vectors) of the chunk's converged optima
     for point in task["points"]:
         row = {"point": point["point"], "error": ""}
         try:
