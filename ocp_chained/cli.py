@@ -8,6 +8,7 @@ worker process died (the finished chunks are kept: ``--resume`` completes the sw
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import os
 import signal
@@ -25,7 +26,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from . import __version__  # noqa: E402 - after the thread setting above
 from .io import ResultFolder, write_solution  # noqa: E402
-from .laws import check_problem_laws, law_names, law_parameters  # noqa: E402
+from .laws import applicable_laws, check_problem_laws, law_names, law_parameters  # noqa: E402
 from .presets import load_preset, resolve_settings  # noqa: E402
 from .problem import load_problem  # noqa: E402
 from .plugins import allowing_modules  # noqa: E402
@@ -93,6 +94,7 @@ def cmd_list(args):
 
 def cmd_show(args):
     problem = load_problem(args.problem, parse_sets(args.set))
+    check_problem_laws(problem)  # the [laws.NAME] tables, as compare and report check them
     print(problem.to_toml() if args.format == "toml" else problem.to_json(), end="" if args.format == "toml" else "\n")
     return EXIT_OK
 
@@ -196,6 +198,16 @@ def _comparison_problem(args):
         sets[f"laws.{key}"] = value
     problem = load_problem(args.problem, sets)
     check_problem_laws(problem)
+    # a --law-set of a law that does not run would be dropped unseen: refused, naming it
+    runs = ([args.law] if getattr(args, "law", None) else _law_list(getattr(args, "laws", None))
+            or applicable_laws(problem))
+    for key in parse_sets(args.law_set, "--law-set"):
+        law = key.partition(".")[0]
+        if law not in runs:
+            why = (f"this run exports {args.law!r}" if getattr(args, "law", None) else
+                   f"the laws compared are {runs}" if getattr(args, "laws", None) else
+                   f"it does not apply to problem {problem.name!r} (the laws that do: {runs})")
+            raise UsageError(f"--law-set {key}: law {law!r} does not run here: {why}")
     return problem
 
 
@@ -249,7 +261,7 @@ def cmd_report(args):
         if args.set or args.law_set or args.laws or args.guess_law:
             raise UsageError(f"report {args.problem}: a sweep folder takes no --set, --law-set, --laws "
                              "or --guess-law (the sweep fixed them)")
-        return sweep_page(args.problem, args.out, args.quiet)
+        return sweep_page(args.problem, args.out, args.quiet, args.figure_format)
     problem = _comparison_problem(args)
     from .parallel import forked
 
@@ -263,18 +275,34 @@ def cmd_report(args):
     with ResultFolder(args.out or ".", expected_bytes=REPORT_BYTES) as folder:  # checked and locked first
         comp, gramians = forked([lambda: _comparison(args, problem, alongside=[prepare]), ucc])
         from .report import report  # (imported already, unless the comparison was a sampled one)
-        path = report(comp, folder, progress=_progress(args.quiet), ucc=gramians)
+        path = report(comp, folder, progress=_progress(args.quiet), ucc=gramians, figure_format=args.figure_format)
     _print_comparison(comp)
     print(f"  wrote {path}")
     return EXIT_OK if comp.optimal.success else EXIT_NOT_CONVERGED
 
 
-def sweep_page(folder, out=None, quiet=False):
+def sweep_page(folder, out=None, quiet=False, figure_format="png"):
     """Write the page of the sweep ``folder`` (``report SWEEP_DIR``, ``sweep --report``) into
     ``out`` (default: the sweep folder's ``report`` sub-folder); returns the exit status."""
     from .report.sweep import sweep_report  # matplotlib: loaded only for this page
 
-    path = sweep_report(folder, out, progress=_progress(quiet))
+    path = sweep_report(folder, out, progress=_progress(quiet), figure_format=figure_format)
+    print(f"  wrote {path}")
+    return EXIT_OK
+
+
+def cmd_diff(args):
+    from .diff import diff_runs
+    from .report.diff import diff_report  # matplotlib: loaded only for this page
+
+    out = os.path.realpath(args.out)
+    for name, run in (("RUN_A", args.run_a), ("RUN_B", args.run_b)):
+        if os.path.realpath(run) == out:
+            raise UsageError(f"--out: {args.out!r} is {name}'s folder; the diff goes into a folder of its own")
+    diff = diff_runs(args.run_a, args.run_b, force=args.force)  # the two runs read and checked first
+    with ResultFolder(args.out, expected_bytes=REPORT_BYTES) as folder:  # then the folder, before any drawing
+        path = diff_report(diff, folder)
+    print("\n".join(diff.lines()))
     print(f"  wrote {path}")
     return EXIT_OK
 
@@ -316,6 +344,13 @@ def cmd_sweep(args):
         print(f"ocp-chained: sweep: {exc or 'a worker process died'}; the finished chunks are kept in "
               f"{args.out}: run the same command with --resume to complete it", file=sys.stderr)
         return EXIT_WORKER_DIED
+    except OSError as exc:
+        if exc.errno != errno.ENOSPC:
+            raise
+        print(f"ocp-chained: error: --out {args.out}: the disk is full ({exc.strerror}); the finished chunks "
+              "are kept there: free some space and run the same command with --resume to complete it",
+              file=sys.stderr)
+        return EXIT_USAGE
     print("\n".join(result.summary_lines()))
     return sweep_page(args.out, quiet=args.quiet) if args.report else EXIT_OK
 
@@ -405,6 +440,10 @@ def build_parser():
                                    "the sweep's page, sweep.html, and its figures.")
     _add_comparison_args(p, "folder for the report files (default: the current folder; for a sweep "
                             "folder, its sub-folder 'report')")
+    p.add_argument("--figure-format", choices=("png", "svg", "pdf"), default="png",
+                   help="format of the figure files (default: png): svg embeds the SVGs in the page; pdf "
+                        "writes the PDFs beside it and the page embeds PNGs of the same figures (browsers "
+                        "show no PDF images)")
     p.set_defaults(func=cmd_report, out=None)
     p = sub.add_parser("export", help="write a feedback law as self-contained C code",
                        description="Write the law of a problem as C code (CasADi code generation; its "
@@ -456,6 +495,18 @@ def build_parser():
                    help="then write the sweep's page, sweep.html, into the sub-folder 'report' of --out "
                         "(as 'ocp-chained report DIR' does)")
     p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser("diff", help="two comparison or sweep folders side by side",
+                       description="Read two comparison folders (comparison.json) or two sweep folders "
+                                   "(sweep.json), print per law the cost, gap and status of each and the "
+                                   "deltas B - A, and write diff.html (self-contained, both runs' figures "
+                                   "overlaid: A solid, B dashed) and diff.json into --out. Exit status 2 "
+                                   "when the runs are of different problems (unless --force).")
+    p.add_argument("run_a", metavar="RUN_A", help="the first comparison or sweep folder")
+    p.add_argument("run_b", metavar="RUN_B", help="the second folder, of the same kind")
+    p.add_argument("--out", default=".", metavar="DIR",
+                   help="folder for diff.html and diff.json (default: the current folder; never RUN_A or RUN_B)")
+    p.add_argument("--force", action="store_true", help="also compare runs of different problems")
+    p.set_defaults(func=cmd_diff)
     for name, command in sub.choices.items():  # every subcommand's --help ends with an example
         command.epilog = "example: " + EXAMPLES.get(name, f"ocp-chained {name} --help")
     return parser
@@ -468,6 +519,7 @@ EXAMPLES = {
     "compare": "ocp-chained compare ppr_tracking --law-set backstepping.k1=9 --out runs/ppr",
     "report": "ocp-chained report car_tracking --laws sfso,sfno --out report/",
     "export": "ocp-chained export car_tracking --law sfno --out sfno_c/",
+    "diff": "ocp-chained diff runs/car_a runs/car_b --out runs/car_diff",
     "sweep": "ocp-chained sweep car_tracking --over 'boundary.x0[0]=linspace(-3,-1,5)' "
              "--over 'boundary.x0[2]=linspace(2,4,5)' --laws sfso,sfno --out sweeps/car",
 }

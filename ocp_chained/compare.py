@@ -14,17 +14,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .analysis import LawMetrics, law_metrics, linearisation_controllable, residue
+from .arguments import as_bool, as_callable, as_int, as_names, as_path, as_str
 from .compare_sampled import compare_sampled
 from .io import ResultFolder
-from .laws import HybridLaw, Workspace, applicable_laws, make_problem_law, shared_arguments
+from .laws import HybridLaw, Workspace, applicable_laws, law_factory, make_problem_law, shared_arguments
 from .models.uncertain import uncertainty_violations
 from .optimal import solve_optimal
 from .parallel import forked
+from .presets import SolverSettings, load_preset
+from .problem import as_problem
 from .riccati import problem_riccati
 from .simulate import Simulator, Trajectory
 
-__all__ = ["Comparison", "LawResult", "compare", "run_status", "undefined_law", "uncertainty_warnings",
-           "write_comparison"]
+__all__ = ["Comparison", "LawResult", "compare", "figure_arrays", "riccati_eigenvalues", "run_status",
+           "undefined_law", "uncertainty_warnings", "write_comparison"]
 
 
 @dataclass
@@ -133,13 +136,40 @@ class Comparison:
         ocp_chained.notebook.SavedComparison
             Read-only; ``to_dict()`` equals the saving comparison's, ``arrays`` holds
             ``comparison.npz`` where it lies beside the JSON file.
+
+        Raises
+        ------
+        TypeError
+            ``path`` not a string or path-like.
+        ValueError
+            ``"path: FILE: ..."``: the file is missing, not JSON, or not a comparison.
         """
         from .notebook import SavedComparison
-        return SavedComparison.read(path)
+
+        path = as_path(path, "path")
+        try:
+            return SavedComparison.read(path)
+        except ValueError as exc:
+            raise ValueError(f"path: {exc}") from None
 
     def _repr_html_(self):
         from .notebook import comparison_html
         return comparison_html(self.to_dict())
+
+    def to_frame(self):
+        """The law table as a pandas DataFrame (``pip install "ocp_chained[pandas]"``): one
+        row per law (index ``law``), the scalar entries of ``comparison.json`` as columns
+        (status, cost, gap, residues, final error, peak input, ...), exactly the file's numbers;
+        ``attrs["units"]`` and ``attrs["descriptions"]`` per column
+        (:func:`ocp_chained.notebook.comparison_frame`).
+
+        Raises
+        ------
+        ImportError
+            Without pandas, naming the extra.
+        """
+        from .notebook import comparison_frame
+        return comparison_frame(self.to_dict())
 
     def plot(self, key="errors"):
         """One figure of the report as a ``matplotlib.figure.Figure`` (no pyplot state).
@@ -166,12 +196,103 @@ class Comparison:
         return specs[key](lambda fig: fig)
 
 
-def write_comparison(comp, out_dir):
-    """Write ``comparison.json`` and ``comparison.npz`` into ``out_dir``: a path (the run's
-    result folder, committed here) or a :class:`~ocp_chained.io.ResultFolder` the caller commits."""
+def write_comparison(comp, out_dir, ucc=None):
+    """Write ``comparison.json``, ``comparison.npz`` and ``comparison.tex`` into ``out_dir``.
+
+    ``comparison.npz`` holds the trajectories (:meth:`Comparison.arrays`) and, for a
+    continuous-time comparison, the ``plot.*`` arrays its figures read
+    (:func:`figure_arrays`), so a saved comparison plots without recomputing;
+    ``comparison.tex`` is the law table as a LaTeX ``tabular`` (:func:`comparison_latex`).
+
+    Parameters
+    ----------
+    comp : Comparison or SampledComparison
+    out_dir : path-like or ResultFolder
+        A path (the run's result folder, committed here) or a
+        :class:`~ocp_chained.io.ResultFolder` the caller commits.
+    ucc : GramianReport, optional
+        The controllability report, if computed (the report's): saved for the ``"ucc"`` figure.
+
+    Returns
+    -------
+    tuple of Path
+        The JSON, NPZ and TeX paths.
+    """
+    from .notebook import comparison_latex, jsonable
+    summary = comp.summary()
+    arrays = comp.arrays()
+    if not comp.problem.sampled_data:
+        arrays.update(figure_arrays(comp, ucc))
     with ResultFolder.use(out_dir) as folder:
-        return (folder.write_json("comparison.json", comp.summary()),
-                folder.write_npz("comparison.npz", **comp.arrays()))
+        return (folder.write_json("comparison.json", summary),
+                folder.write_npz("comparison.npz", **arrays),
+                folder.write_text("comparison.tex", comparison_latex(jsonable(summary))))
+
+
+def riccati_eigenvalues(comp, num=600):
+    """``(t, eig)``: the eigenvalues of ``P(t)`` at ``num`` times on the horizon."""
+    p = comp.problem
+    t = np.linspace(p.t0, p.tf, num)
+    return t, np.linalg.eigvalsh(np.asarray(comp.riccati.P(t)).reshape(t.size, p.nx, p.nx))
+
+
+def figure_arrays(comp, ucc=None, eigen=None):
+    """The ``plot.*`` arrays of a (continuous-time) comparison: what its figures draw besides
+    the trajectories of :meth:`Comparison.arrays <ocp_chained.compare.Comparison.arrays>`.
+
+    Parameters
+    ----------
+    comp : Comparison
+    ucc : GramianReport, optional
+        The controllability report (:func:`~ocp_chained.gramians.ucc_for_report`); without
+        it no ``ucc_*`` arrays (and no ``"ucc"`` figure).
+    eigen : tuple of ndarray, optional
+        ``(t, eigenvalues of P(t))`` if already computed (default :func:`riccati_eigenvalues`).
+
+    Returns
+    -------
+    dict
+        ``"plot.KEY"`` -> array (:mod:`ocp_chained.report.figure_data` lists the keys).
+    """
+    from .analysis import physical_path, running_cost_history
+
+    p, opt = comp.problem, comp.optimal
+    eigen = riccati_eigenvalues(comp) if eigen is None else eigen
+    out = {"state_names": np.array(p.state_names, dtype=str), "input_names": np.array(p.input_names, dtype=str),
+           "tracking": np.array(bool(p.is_tracking)), "model_kind": np.array(str(p.model.kind)),
+           "physical_kind": np.array("" if p.physical is None else str(p.physical.kind)),
+           "optimal_running_cost": running_cost_history(p, opt.t, opt.x, opt.u),
+           "riccati_t": np.asarray(eigen[0]), "riccati_eig": np.asarray(eigen[1])}
+    for name, res in comp.laws.items():
+        tr = res.trajectory
+        out[f"{name}_residue_norm2"] = np.sum(np.asarray(res.residue) ** 2, axis=1)
+        if res.law.observer is not None:
+            out[f"{name}_observer_error"] = np.linalg.norm(tr.x[:, 1:] - tr.xhat, axis=1)
+    if p.physical is not None and p.physical.kind == "car_like":
+        out["path_reference"] = p.reference_state(np.linspace(p.t0, p.tf, 800))[:, :2]
+        out["path_optimal"] = physical_path(p, opt.t, opt.x, p.reference_state(opt.t))[:, :2]
+        for name, res in comp.laws.items():
+            tr = res.trajectory
+            out[f"{name}_path"] = physical_path(p, tr.t, tr.x, tr.xd)[:, :2]
+    if p.physical is not None and p.physical.kind == "ppr" and comp.laws:
+        from .models.second_order import ppr_lbar
+        name = "backstepping" if "backstepping" in comp.laws else next(iter(comp.laws))
+        tr = comp.laws[name].trajectory
+        ts = np.arange(tr.t[0], min(tr.t[-1], tr.t[0] + 8.0) + 1e-9, 0.25)  # [Aneke 2003] Fig. 2
+        at = lambda a: np.array([np.interp(ts, tr.t, col) for col in a.T]).T  # noqa: E731
+        x = tr.x + tr.xd
+        out.update({"ppr_law": np.array(name), "ppr_lbar": np.array(float(ppr_lbar(**p.physical.params))),
+                    "ppr_reference_path": physical_path(p, tr.t, np.zeros_like(tr.x), tr.xd)[:, :2],
+                    "ppr_snapshot_t": ts, "ppr_snapshots": physical_path(p, ts, at(tr.x), at(tr.xd))[:, :3],
+                    "ppr_q": physical_path(p, tr.t, tr.x, tr.xd)[:, :3],
+                    "ppr_tau": physical_path(p, tr.t, tr.x, tr.xd, u=tr.u)[:, :2],
+                    "ppr_chained_x": x[:, [0, 2, 4]],
+                    "ppr_chained_u": p.reference.ud_values(tr.t)[:, :2] + tr.u[:, :2]})
+    if ucc is not None:
+        out.update({"ucc_t": np.asarray(ucc.t), "ucc_lambda_min": np.asarray(ucc.lambda_min),
+                    "ucc_lambda_max": np.asarray(ucc.lambda_max), "ucc_window": np.array(float(ucc.window)),
+                    "ucc_verdict": np.array(str(ucc.verdict))})
+    return {f"plot.{k}": v for k, v in out.items()}
 
 
 def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, progress=None,
@@ -211,7 +332,30 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
     Comparison
         A :class:`~ocp_chained.compare_sampled.SampledComparison` for a problem with
         ``[simulation] integrator = "fixed"`` (optimum on its first segment, no residue).
+
+    Raises
+    ------
+    TypeError, ValueError
+        For a bad argument, before any work, naming it (``--laws`` for an unknown law,
+        ``solver`` for an unknown preset); ``**solve_options`` as :func:`solve_optimal`.
     """
+    problem = as_problem(problem)
+    laws = as_names(laws, "laws")
+    for name in laws or ():
+        law_factory(name)  # "--laws: unknown law ..."
+    n_points = as_int(n_points, "n_points", lo=2)
+    if not isinstance(solver, SolverSettings):
+        load_preset(solver)  # "solver: ..." (the optimum loads it again, maybe in a worker)
+    if riccati is not None and not all(callable(getattr(riccati, a, None)) for a in ("P", "Pdot")):
+        raise TypeError(f"riccati: expected a Riccati solution with P(t) and Pdot(t) (ocp_chained.solve_riccati), "
+                        f"got {type(riccati).__name__}")
+    as_callable(progress, "progress")
+    as_bool(checks, "checks")
+    as_str(guess_law, "guess_law", optional=True, what="a law's name")
+    if workers is not None:
+        as_int(workers, "workers", lo=1)
+    if not isinstance(alongside, (list, tuple)) or not all(callable(call) for call in alongside):
+        raise TypeError(f"alongside: expected a list of callables, got {type(alongside).__name__}")
     if problem.sampled_data:
         if guess_law is not None:
             raise ValueError("--guess-law: not used for a sampled-data problem (the optimum is on one segment)")

@@ -29,12 +29,17 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .arguments import as_path
 from .io import ResultFolder
-from .laws import HybridLaw, law_params, make_problem_law
+from .laws import HybridLaw, law_factory, law_params, make_problem_law
+from .problem import as_problem
 
 __all__ = ["CExport", "CFunction", "export_law"]
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+_C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern float for goto
+if inline int long register restrict return short signed sizeof static struct switch typedef union unsigned
+void volatile while""".split())
 
 
 @dataclass(frozen=True)
@@ -137,6 +142,11 @@ def _functions(law, problem, base):
             raise ValueError(f"law {law.name}: two exported functions would be named {cname}")
         seen.add(cname)
         dense = _dense(fn, cname)
+        names = [cname, *dense.name_in(), *dense.name_out()]
+        bad = [n for n in names if not _IDENT.match(n) or n in _C_KEYWORDS]
+        if bad:
+            raise ValueError(f"law {law.name}: {bad[0]!r} is not a usable C identifier (exported names are "
+                             "made of [A-Za-z0-9_] and are not C keywords)")
         out.append(CFunction(role, cname,
                              tuple((dense.name_in(i), dense.numel_in(i)) for i in range(dense.n_in())),
                              tuple((dense.name_out(i), dense.numel_out(i)) for i in range(dense.n_out())),
@@ -172,6 +182,21 @@ def _wrapper(f):
     return "\n".join(lines)
 
 
+def _c_comment(text):
+    """``text`` safe inside a C comment ``/* ... */``: printable ASCII on one line (control
+    characters and non-ASCII become ``?``), no ``*/`` or ``/*`` (split by a space), no
+    trigraph (``??``)."""
+    text = "".join(c if " " <= c <= "~" else "?" for c in str(text))
+    while "*/" in text or "/*" in text or "??" in text:
+        text = text.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
+    return text
+
+
+def _md_code(text):
+    """``text`` inside a Markdown code span: one line, no backtick."""
+    return " ".join(str(text).split()).replace("`", "'")
+
+
 def _doc_comment(f, law):
     meaning = {
         "law": f"the law {law.name} ({law.title}): u = k(t, x, xhat, xd)",
@@ -184,7 +209,7 @@ def _doc_comment(f, law):
     }
     kind, _, mode = f.role.partition(":")
     dims = ", ".join(f"{n}[{k}]" for n, k in (*f.inputs, *f.outputs))
-    return f"/* {meaning[kind].format(mode)}; {dims}. Returns 0 on success. */"
+    return f"/* {_c_comment(meaning[kind].format(mode))}; {dims}. Returns 0 on success. */"
 
 
 def export_law(problem, law_name, out_dir, **law_params_):
@@ -207,10 +232,15 @@ def export_law(problem, law_name, out_dir, **law_params_):
 
     Raises
     ------
+    TypeError
+        ``problem`` not a Problem, ``law_name`` not a string, ``out_dir`` not a path (named).
     ValueError
         An unknown law or parameter, a law that does not apply, a law CasADi cannot
         generate code for, or an unusable ``out_dir``.
     """
+    problem = as_problem(problem)
+    law_factory(law_name, "--law")  # the law of export is named by --law (law_name in Python)
+    as_path(out_dir, "out_dir")
     base = _c_ident(law_name, "--law")
     both = sorted(set(law_params(problem, law_name)) & set(law_params_))
     if both:
@@ -225,7 +255,8 @@ def export_law(problem, law_name, out_dir, **law_params_):
         window = (float(problem.t0), float(problem.tf))
         guard = f"OCP_CHAINED_{base.upper()}_H"
         header = "\n".join([
-            f"/* {base}.h: the feedback law {law_name!r} of the problem {problem.name!r}, exported by",
+            f"/* {base}.h: the feedback law {_c_comment(repr(law_name))} of the problem "
+            f"{_c_comment(repr(problem.name))}, exported by",
             " * ocp_chained (ocp-chained export). See README.md. */",
             f"#ifndef {guard}", f"#define {guard}", "",
             cheader.rstrip(), "",
@@ -263,7 +294,7 @@ def _readme(problem, law, base, functions, window):
               if isinstance(law, HybridLaw) else "")
     return f"""# `{base}`: the feedback law `{law.name}` in C
 
-{law.title}, built by ocp_chained for the problem `{problem.name}` (`ocp-chained export`).
+{_md_code(law.title)}, built by ocp_chained for the problem `{_md_code(problem.name)}` (`ocp-chained export`).
 `{base}.c` needs only `<math.h>`: every table of the law (e.g. a Riccati spline) is static data in it.
 
 ```sh
@@ -275,7 +306,7 @@ cc -O2 -Wall -c {base}.c          # then link {base}.o with -lm
 {calls}
 
 Arguments: `t` the time [s] (the law's tables cover `{window[0]!r} <= t <= {window[1]!r}`),
-`x` {x_text}, {problem.nx} entries (model states {", ".join(problem.model.states)}),
+`x` {x_text}, {problem.nx} entries (model states {_md_code(", ".join(problem.model.states))}),
 `xhat` the observer state ({law.nxhat} entries{", initial value `" + base + "_xhat0`" if law.observer is not None else ": state feedback"}),
 `xd` the reference state ({problem.nxd} entries), `u` the output ({problem.nu} entries){": the feedback part, the plant's input is `ud(t) + u`" if tracking else ""}.
 Each wrapper keeps its work arrays on the stack (re-entrant); CasADi's own interface

@@ -28,6 +28,8 @@ offending token and its 0-based character position.
 """
 from __future__ import annotations
 
+import collections
+
 import math
 import numbers
 import operator
@@ -219,7 +221,8 @@ def check_names(names, field: str) -> None:
     if invalid:
         raise ValueError(f"{field}: invalid name(s) {invalid}: names must be ASCII "
                          f"identifiers other than 'pi' and the functions {FUNCTIONS}")
-    repeated = sorted({n for n in names if names.count(n) > 1})
+    counts = collections.Counter(names)
+    repeated = sorted(n for n, k in counts.items() if k > 1)
     if repeated:
         raise ValueError(f"{field}: name(s) {repeated} declared more than once")
 
@@ -248,17 +251,27 @@ def compile_expression(text: str, symbols: dict, field: str = "expression") -> c
     ValueError
         If a symbol name is invalid (see :func:`check_names`) or a symbol is not scalar.
     """
+    return _compile(text, _scalar_symbols(symbols, field), field)
+
+
+def _scalar_symbols(symbols, field):
+    """``symbols`` checked (:func:`check_names`, scalar) and as SX, made once per call of the
+    public functions (linear in the number of symbols)."""
+    check_names(symbols, field)
+    scalars = {name: ca.SX(value) for name, value in symbols.items()}
+    not_scalar = [name for name, value in scalars.items() if not value.is_scalar()]
+    if not_scalar:
+        raise ValueError(f"{field}: symbol(s) {not_scalar} are not scalar")
+    return scalars
+
+
+def _compile(text, scalars, field):
     if not isinstance(text, str):
         raise ExpressionError(f"{field}: expected an expression string, "
                               f"got {type(text).__name__}")
     if len(text) > MAX_LENGTH:
         raise ExpressionError(f"{field}: expression is {len(text)} characters long, "
                               f"the limit is {MAX_LENGTH}")
-    check_names(symbols, field)
-    scalars = {name: ca.SX(value) for name, value in symbols.items()}
-    not_scalar = [name for name, value in scalars.items() if not value.is_scalar()]
-    if not_scalar:
-        raise ValueError(f"{field}: symbol(s) {not_scalar} are not scalar")
     return _Parser(text, scalars, field).parse()
 
 
@@ -287,7 +300,8 @@ def compile_expressions(texts, symbols: dict, field: str) -> ca.SX:
     if not isinstance(texts, (list, tuple)):
         raise ExpressionError(f"{field}: expected a list of expression strings, "
                               f"got {type(texts).__name__}")
-    rows = [compile_expression(text, symbols, f"{field}[{i}]") for i, text in enumerate(texts)]
+    scalars = _scalar_symbols(symbols, field)
+    rows = [_compile(text, scalars, f"{field}[{i}]") for i, text in enumerate(texts)]
     return ca.vertcat(ca.SX(0, 1), *rows)
 
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .arguments import as_choice, as_floats, as_int, as_number
 from .ltv import LTVSystem, gauss_legendre, nominal_system
 
 __all__ = ["gramian", "GramianReport", "gramian_report", "ucc_report", "uco_report", "ucc_for_report"]
@@ -269,6 +270,12 @@ def gramian_report(system, window, t, *, kind="controllability", refine=True, to
 def _report(source, window, kind, t, num, nominal, options):
     from .problem import Problem
 
+    window = as_number(window, "window", positive=True)
+    t = as_floats(t, "t", optional=True)
+    if t is not None and not np.all(np.isfinite(t)):
+        raise ValueError("t: expected finite window starts")
+    num = as_int(num, "num", lo=2)
+    as_choice(nominal, "nominal", ("auto", "split", "jacobian"))
     if isinstance(source, Problem):
         if t is None:
             t = np.linspace(source.t0, source.tf, num)
@@ -308,6 +315,11 @@ def ucc_report(source, window, *, t=None, num=401, nominal="auto", **options):
     Returns
     -------
     GramianReport
+
+    Raises
+    ------
+    TypeError, ValueError
+        For a bad argument, naming it (``source``, ``window``, ``t``, ``num``, ``nominal``, ...).
     """
     return _report(source, window, "controllability", t, num, nominal, options)
 

@@ -29,7 +29,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .optimal import solve_optimal
+from .arguments import as_bool, as_choice, as_floats, as_str
+from .optimal import OptimalSolution, solve_optimal
+from .problem import as_problem
 
 __all__ = ["to_control", "closed_loop", "linearize"]
 
@@ -119,11 +121,16 @@ def to_control(problem, physical=False, name=None):
 
     Raises
     ------
+    TypeError
+        For an argument of the wrong type, naming it.
     ValueError
         ``physical=True`` for a problem without a ``[physical]`` plant.
     """
     import control as ct  # imported on use: it adds ~0.6 s to the package's import
 
+    problem = as_problem(problem)
+    physical = as_bool(physical, "physical")
+    as_str(name, "name", optional=True)
     if physical and problem.physical is None:
         raise ValueError(f"physical: problem {problem.name!r} has no [physical] plant")
     plant = _Plant(problem, physical)
@@ -152,9 +159,20 @@ def closed_loop(problem, law, physical=False):
     X0 : ndarray
         The plant's initial state (``problem.x0``, or the physical state mapping to it) followed
         by the observer's initial state.
+
+    Raises
+    ------
+    TypeError, ValueError
+        For a bad argument, naming it (``physical`` as :func:`to_control`).
     """
     import control as ct
+    from .laws import FeedbackLaw
 
+    problem = as_problem(problem)
+    physical = as_bool(physical, "physical")
+    if not isinstance(law, FeedbackLaw):
+        raise TypeError(f"law: expected a FeedbackLaw (ocp_chained.laws.make_law(name, problem)), "
+                        f"got {type(law).__name__}")
     plant = to_control(problem, physical)
     ctrl = law.to_control(problem)
     sys = ct.interconnect([plant, ctrl], inplist=[], outlist=list(problem.state_names) + list(problem.input_names),
@@ -170,10 +188,8 @@ def closed_loop(problem, law, physical=False):
 
 def _operating_points(problem, t, along, solution):
     """``(x, u)`` arrays ``(K, nx)``, ``(K, nu)`` at the times ``t``."""
-    if along == "reference":
+    if along == "reference":  # (else "optimum": linearize checked it)
         return problem.state_target(t), problem.input_target(t)
-    if along != "optimum":
-        raise ValueError(f"along: expected 'reference' or 'optimum', got {along!r}")
     if solution is None:
         solution = solve_optimal(problem)
     ts = np.asarray(solution.t, float)
@@ -186,6 +202,10 @@ def _operating_points(problem, t, along, solution):
     return lin(solution.x), lin(solution.u)
 
 
+MAX_LINEARIZATIONS = 100000
+"""The most times :func:`linearize` takes in one call."""
+
+
 def linearize(problem, t, along="reference", solution=None):
     """The linearisation of the problem's dynamics at time ``t``.
 
@@ -193,7 +213,9 @@ def linearize(problem, t, along="reference", solution=None):
     ----------
     problem : Problem
     t : float or array_like
-        One time, or several (one system each; the Jacobian graph is built once).
+        One time, or several (one system each; the Jacobian graph is built once), within
+        the horizon (``horizon.t0`` to ``horizon.tf``, or the upper ``tf_bounds`` for a free
+        final time); at most :data:`MAX_LINEARIZATIONS`.
     along : {"reference", "optimum"}
         ``"reference"``: at ``x = cost.x_ref(t)``, ``u = cost.u_ref(t)`` (zero without them;
         for a tracking problem zero error and zero feedback, i.e. along the reference
@@ -207,12 +229,27 @@ def linearize(problem, t, along="reference", solution=None):
     control.StateSpace or list of control.StateSpace
         ``A = df/dx``, ``B = df/du`` (exact, by CasADi's automatic differentiation), ``C = I``,
         ``D = 0``, signals named like :func:`to_control`'s.
+
+    Raises
+    ------
+    TypeError, ValueError
+        For a bad argument, naming it (``t`` outside the horizon: ValueError).
     """
     import control as ct
 
-    times = np.atleast_1d(np.asarray(t, dtype=float))
+    problem = as_problem(problem)
+    as_choice(along, "along", ("reference", "optimum"))
+    if solution is not None and not isinstance(solution, OptimalSolution):
+        raise TypeError(f"solution: expected an OptimalSolution (ocp_chained.solve_optimal), got {type(solution).__name__}")
+    times = np.atleast_1d(as_floats(t, "t"))
     if times.ndim != 1 or not np.all(np.isfinite(times)):
         raise ValueError(f"t: expected a finite time or a list of times, got {t!r}")
+    if times.size > MAX_LINEARIZATIONS:
+        raise ValueError(f"t: {times.size} times; at most {MAX_LINEARIZATIONS} linearisations a call")
+    t_end = max(problem.tf_bounds) if problem.free_time else problem.tf
+    outside = times[(times < problem.t0) | (times > t_end)]
+    if outside.size:
+        raise ValueError(f"t: {float(outside[0])!r} is outside the horizon [{problem.t0!r}, {t_end!r}]")
     X, U = _operating_points(problem, times, along, solution)
     ts, x, u = ca.SX.sym("t"), ca.SX.sym("x", problem.nx), ca.SX.sym("u", problem.nu)
     xd = ca.SX.sym("xd", problem.nxd)

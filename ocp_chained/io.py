@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_write_npz",
+__all__ = ["check_manifest", "read_input_text", "MAX_INPUT_BYTES", "atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_write_npz",
            "ResultFolder", "verify_result", "solution_record", "write_solution", "SOLUTION_JSON",
            "SOLUTION_NPZ", "MANIFEST"]
 
@@ -56,6 +56,44 @@ SOLUTION_NPZ = "solution.npz"
 MANIFEST = "manifest.json"
 _LOCK = ".ocp-chained.lock"
 _JOURNAL = ".ocp-chained.journal"
+
+
+MAX_INPUT_BYTES = 1 << 20
+"""The largest input file (problem, preset, mesh grid) read."""
+
+
+def read_input_text(path, field, limit=MAX_INPUT_BYTES):
+    """The UTF-8 text of the regular file ``path``, at most ``limit`` bytes.
+
+    Only a regular file is read: a FIFO, a device (``/dev/zero``), a socket or a folder is
+    refused without blocking (it is opened non-blocking and checked by ``fstat`` on the
+    open descriptor, so it cannot be swapped between the check and the read).
+
+    Raises
+    ------
+    ValueError
+        ``"{field}: ..."`` naming the file and why it cannot be read.
+    """
+    import stat
+
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as exc:
+        raise ValueError(f"{field}: cannot read {str(path)!r}: {exc.strerror or exc}") from None
+    info = os.fstat(fd)
+    if not stat.S_ISREG(info.st_mode):
+        os.close(fd)
+        raise ValueError(f"{field}: {str(path)!r} is not a regular file")
+    with os.fdopen(fd, "rb") as fh:
+        if info.st_size > limit:
+            raise ValueError(f"{field}: {str(path)!r} has {info.st_size} bytes; at most {limit} are read")
+        data = fh.read(limit + 1)
+    if len(data) > limit:
+        raise ValueError(f"{field}: {str(path)!r} has more than {limit} bytes; at most {limit} are read")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"{field}: {str(path)!r} is not UTF-8 text") from None
 
 
 def atomic_write_bytes(path, data):
@@ -109,7 +147,7 @@ def atomic_write_json(path, obj):
     return atomic_write_bytes(path, _json_bytes(obj))
 
 
-def atomic_write_npz(path, **arrays):
+def atomic_write_npz(path, /, **arrays):
     """Write ``arrays`` to an ``.npz`` file atomically."""
     return atomic_write_bytes(path, _npz_bytes(arrays))
 
@@ -223,7 +261,7 @@ class ResultFolder:
         """Stage ``obj`` as indented JSON (NaN and infinities become ``null``)."""
         return self.write_bytes(name, _json_bytes(obj))
 
-    def write_npz(self, name, **arrays):
+    def write_npz(self, name, /, **arrays):
         """Stage ``arrays`` as an ``.npz`` file."""
         return self.write_bytes(name, _npz_bytes(arrays))
 
@@ -328,18 +366,40 @@ def verify_result(path):
 
     Raises
     ------
+    TypeError
+        ``path`` not a string or path-like.
     ValueError
-        When the folder holds no complete run: no manifest, or a file missing or not
-        matching its hash (the message names it).
+        ``path`` not a folder, or the folder holds no complete run: no manifest, or a file
+        missing or not matching its hash (the message names it).
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"path: expected a folder path, got {type(path).__name__}")
+    if not Path(path).is_dir():  # (nothing is created: ResultFolder would make the folder)
+        raise ValueError(f"path: {str(path)!r} is not a folder")
     folder = ResultFolder(path)  # takes the lock and rolls a journal forward
     folder.abandon()
+    return check_manifest(path)
+
+
+def check_manifest(path):
+    """:func:`verify_result` without the lock (for the holder of a folder's lock): the
+    manifest's structure and every file's SHA-256.
+
+    Raises
+    ------
+    ValueError
+        No readable or well-formed manifest, or a file missing or not matching its hash.
+    """
     path = Path(path)
     try:
         data = json.loads((path / MANIFEST).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         raise ValueError(f"{str(path)!r} holds no complete run (no readable {MANIFEST})") from None
-    for name, sha in data["files"].items():
+    files = data.get("files") if isinstance(data, dict) else None
+    if not isinstance(files, dict) or not isinstance(data.get("run"), str) or not all(
+            isinstance(k, str) and isinstance(v, str) and Path(k).name == k for k, v in files.items()):
+        raise ValueError(f"{str(path / MANIFEST)!r} is not a manifest of ocp-chained (damaged)")
+    for name, sha in files.items():
         if not (path / name).is_file() or _sha256(path / name) != sha:
             raise ValueError(f"{str(path / name)!r} does not match the manifest of run {data['run']}")
     return data
@@ -362,6 +422,7 @@ def solution_record(solution):
         "indirect": solution.indirect,
         "ipopt_status": solution.ipopt_status,
         "method": solution.method,
+        "optimality": solution.optimality,
         "final_time": solution.tf,
         "mesh_error": {k: v for k, v in solution.mesh_error.items() if k != "intervals"},
         "refinement": solution.refinement,

@@ -5,10 +5,29 @@ Ipopt itself is the authority on its options: each option is tried on a one-vari
 options, the valid settings), and a ``linear_solver`` is tried by solving it, since a
 solver that is listed but not installed (e.g. ``ma57`` without HSL) only fails then.
 Ipopt's own messages are kept off the terminal; the error names the field and says why.
+
+Before Ipopt sees an option, the workbench's own policy is applied, and nothing is tried
+that could touch a file or change the problem solved:
+
+- :data:`RESERVED`: options the workbench sets itself.
+- :data:`FILE_OPTIONS` and every name ending in ``_file``, ``_file_name`` or ``lib``: options
+  that name a file to write (``output_file``), to read (``option_file_name``) or a library to
+  load and run (``hsllib``, ``pardisolib``). They are refused: validation never creates or
+  touches a file, and a solve writes only its own result folder. (Ipopt's default options
+  file ``ipopt.opt`` in the working directory is never read either:
+  :data:`FIXED_OPTIONS`.)
+- :data:`PROBLEM_CHANGING`: options that change which problem Ipopt solves (a negative
+  objective scaling maximises; bounds counted as infinite; a barrier problem at a positive
+  ``mu_target``; relaxed fixed variables), so that its answer would not be the optimum the
+  certificate speaks of. They are refused, with the reason. (``bound_relax_factor`` and
+  ``honor_original_bounds = "no"`` are allowed: the bound violation they let through counts in
+  the mesh error estimate, so it is held against the certificate.)
 """
 from __future__ import annotations
 
+import ctypes
 import functools
+import io
 import math
 import os
 import re
@@ -17,7 +36,8 @@ import tempfile
 
 import casadi as ca
 
-__all__ = ["check_ipopt_options", "RESERVED"]
+__all__ = ["check_ipopt_options", "RESERVED", "FILE_OPTIONS", "PROBLEM_CHANGING", "FIXED_OPTIONS",
+           "MAX_INT"]
 
 RESERVED = {
     "hessian_approximation": "the collocation always uses the exact Hessian",
@@ -26,12 +46,66 @@ RESERVED = {
 }
 """Options the workbench sets itself, with the reason (they cannot be overridden)."""
 
+FIXED_OPTIONS = {"option_file_name": ""}
+"""Set on every Ipopt solver the workbench makes (without it, Ipopt reads an ``ipopt.opt``
+file in the working directory, which would change a result without a trace)."""
+
+FILE_OPTIONS = {
+    "output_file": "it writes a file (the solver's output goes to the terminal with --ipopt print_level, "
+                   "or is kept off it by --quiet)",
+    "option_file_name": "it reads an options file (give the options in the [ipopt] table instead)",
+    "file_append": "it belongs to output_file, which is refused",
+    "file_print_level": "it belongs to output_file, which is refused",
+    "hsllib": "it loads and runs a shared library",
+    "pardisolib": "it loads and runs a shared library",
+}
+"""Options that name a file or a library, with the reason they are refused (any other name
+ending in ``_file``, ``_file_name`` or ``lib`` is refused likewise)."""
+
+PROBLEM_CHANGING = {
+    "nlp_lower_bound_inf": "it changes which lower bounds Ipopt enforces",
+    "nlp_upper_bound_inf": "it changes which upper bounds Ipopt enforces",
+    "mu_target": "a positive value solves a barrier problem, not the problem (only 0 is allowed)",
+    "fixed_variable_treatment": "'relax_bounds' relaxes fixed variables (only 'make_parameter', "
+                                "'make_parameter_nodual' and 'make_constraint' are allowed)",
+    "obj_scaling_factor": "a factor that is not positive makes Ipopt maximise (only positive values "
+                          "are allowed)",
+}
+"""Options that would change the problem Ipopt solves, with the reason; each is refused
+unless its value is one of :data:`_HARMLESS`'s."""
+
+_HARMLESS = {
+    "mu_target": lambda v: isinstance(v, (int, float)) and v == 0,
+    "fixed_variable_treatment": lambda v: v in ("make_parameter", "make_parameter_nodual", "make_constraint"),
+    "obj_scaling_factor": lambda v: isinstance(v, (int, float)) and v > 0,
+}
+
+MAX_INT = 2**31 - 1
+"""The largest value of an Ipopt integer option (a C ``int``)."""
+
+
+def _file_like(key):
+    return key.endswith(("_file", "_file_name", "lib"))
+
+
+def _flush_c_stdout():
+    """Flush the C library's stdout buffer (Ipopt's output waits there when fd 1 is not a
+    terminal; unflushed, it would reach the real stdout after the redirection ends)."""
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):  # no C library to ask (not on a POSIX system)
+        pass
+
 
 class _QuietFd:
-    """Redirect the process's stdout file descriptor (Ipopt prints from C++) to a file."""
+    """Redirect the process's stdout file descriptor (Ipopt prints from C++) to a file, and
+    Python's ``sys.stdout`` (where CasADi's bindings may send Ipopt's journal) to a buffer."""
 
     def __enter__(self):
         sys.stdout.flush()
+        _flush_c_stdout()
+        self._python = io.StringIO()
+        self._python_saved, sys.stdout = sys.stdout, self._python
         self._saved = os.dup(1)
         self._file = tempfile.TemporaryFile(mode="w+b")
         os.dup2(self._file.fileno(), 1)
@@ -39,10 +113,12 @@ class _QuietFd:
 
     def __exit__(self, *exc):
         sys.stdout.flush()
+        _flush_c_stdout()
         os.dup2(self._saved, 1)
         os.close(self._saved)
+        sys.stdout = self._python_saved
         self._file.seek(0)
-        self.text = self._file.read().decode("utf-8", "replace")
+        self.text = self._file.read().decode("utf-8", "replace") + self._python.getvalue()
         self._file.close()
         return False
 
@@ -52,7 +128,7 @@ def _try(key, value):
     """``None`` if Ipopt accepts ``key = value``, else the reason (one line)."""
     x = ca.SX.sym("x")
     opts = {"ipopt.sb": "yes", "ipopt.print_level": 0, "print_time": False, "error_on_fail": False,
-            f"ipopt.{key}": value}
+            **{f"ipopt.{k}": v for k, v in FIXED_OPTIONS.items()}, f"ipopt.{key}": value}
     with _QuietFd() as quiet:
         try:
             solver = ca.nlpsol("option_check", "ipopt", {"x": x, "f": (x - 1) ** 2}, opts)
@@ -110,12 +186,18 @@ def check_ipopt_options(options, prefix="ipopt."):
             raise ValueError(f"{field}: not an Ipopt option name (lower-case letters, digits and '_')")
         if key in RESERVED:
             raise ValueError(f"{field}: cannot be set here: {RESERVED[key]}")
+        if key in FILE_OPTIONS or _file_like(key):
+            raise ValueError(f"{field}: refused: " + FILE_OPTIONS.get(key, "it names a file or a library"))
         if isinstance(value, bool):
             value = "yes" if value else "no"
         if isinstance(value, float) and not math.isfinite(value):
             raise ValueError(f"{field}: expected a finite number, got {value!r}")
         if not isinstance(value, (int, float, str)):
             raise ValueError(f"{field}: expected a number or a string, got {value!r}")
+        if isinstance(value, int) and abs(value) > MAX_INT:
+            raise ValueError(f"{field}: {value} is out of range (an Ipopt integer option is at most {MAX_INT})")
+        if key in PROBLEM_CHANGING and not _HARMLESS.get(key, lambda v: False)(value):
+            raise ValueError(f"{field}: refused: {PROBLEM_CHANGING[key]}; got {value!r}")
         reason = _try(key, value)
         if reason is not None and isinstance(value, int):  # an integer given for a real option
             if _try(key, float(value)) is None:

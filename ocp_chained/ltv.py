@@ -21,6 +21,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from .arguments import as_choice
 from .dense import CompiledFlow
 from .models.chained import chains_of, subsystems
 from .problem import ProblemError
@@ -490,8 +491,7 @@ def nominal_system(problem, span=None, nominal="auto"):
     -------
     ChainedNominal or LTVSystem
     """
-    if nominal not in ("auto", "split", "jacobian"):
-        raise ValueError(f"nominal: expected 'auto', 'split' or 'jacobian', got {nominal!r}")
+    as_choice(nominal, "nominal", ("auto", "split", "jacobian"))
     if nominal == "split" and not split_applies(problem):
         raise ValueError("nominal: 'split' needs a tracking problem on the (n,2) chained form "
                          f"with the group error (got model {problem.model.kind!r}, "

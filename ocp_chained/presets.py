@@ -29,11 +29,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import os
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .ipopt_options import check_ipopt_options
+from .io import read_input_text
+from .ipopt_options import FIXED_OPTIONS, MAX_INT, check_ipopt_options
 from .problem import MAX_INTERVALS, SCHEMES
 from .resources import builtin_names, builtin_path
 
@@ -70,7 +72,7 @@ def _positive(value, field):
 
 
 def _choice(value, field, choices):
-    if value not in choices:
+    if not isinstance(value, str) or value not in choices:  # (an array is never compared)
         raise PresetError(field, f"expected one of {list(choices)}, got {value!r}")
     return value
 
@@ -103,7 +105,7 @@ _FIELDS = {
     "max_rounds": ("mesh", lambda v, f: _int(v, f, 1, 50)),
     "max_intervals": ("mesh", lambda v, f: _int(v, f, 2, MAX_INTERVALS)),
     "tol": ("ipopt", _positive),
-    "max_iter": ("ipopt", lambda v, f: _int(v, f, 0)),
+    "max_iter": ("ipopt", lambda v, f: _int(v, f, 0, MAX_INT)),
     "print_level": ("ipopt", lambda v, f: _int(v, f, 0, 12)),
     "linear_solver": ("ipopt", _linear_solver),
 }
@@ -133,9 +135,11 @@ class SolverSettings:
     max_rounds, max_intervals : int
         Limits of the refinement.
     tol, max_iter, print_level, linear_solver
-        The Ipopt options of the same names.
+        The Ipopt options of the same names (``print_level`` applies to verbose solves only,
+        at least 5 there: a quiet solve prints nothing).
     ipopt : dict
-        Further Ipopt options (validated by Ipopt); ``bound_relax_factor`` is 0 unless
+        Further Ipopt options (validated by Ipopt, after the workbench's policy:
+        :mod:`ocp_chained.ipopt_options`); ``bound_relax_factor`` is 0 unless
         given here, so bounds hold exactly in the reported solution.
     name : str
         Preset name (file stem) the settings came from.
@@ -187,8 +191,9 @@ class SolverSettings:
 
     def ipopt_options(self, verbose=False):
         """Options for ``casadi.nlpsol("ipopt")``: these settings, the exact Hessian, no CasADi
-        timing output, and print level at least 5 (one line per iteration) when ``verbose``."""
-        level = max(self.print_level, 5) if verbose else self.print_level
+        timing output, and print level at least 5 (one line per iteration) when ``verbose``;
+        not ``verbose`` (e.g. ``--quiet``), Ipopt prints nothing whatever ``print_level`` says."""
+        level = max(self.print_level, 5) if verbose else 0
         extra = {f"ipopt.{k}": v for k, v in self.ipopt.items()}
         # MUMPS with the AMD ordering (unless the [ipopt] table says otherwise): its symbolic
         # analysis, redone at every solve, takes 4 ms where Ipopt's automatic choice took up to
@@ -199,6 +204,7 @@ class SolverSettings:
                 "ipopt.print_level": level, "ipopt.linear_solver": self.linear_solver,
                 "ipopt.bound_relax_factor": 0.0, "ipopt.honor_original_bounds": "yes", **ordering, **extra,
                 "ipopt.hessian_approximation": "exact", "ipopt.sb": "yes",
+                **{f"ipopt.{k}": v for k, v in FIXED_OPTIONS.items()},
                 "print_time": False}
 
     @property
@@ -226,9 +232,13 @@ def load_preset(name_or_path="default"):
 
     Raises
     ------
+    TypeError
+        ``"solver: ..."`` for a value that is neither a string nor a path.
     PresetError
         Naming the offending field (``"solver"`` for an unknown preset).
     """
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise TypeError(f"solver: expected a preset name, a path or SolverSettings, got {type(name_or_path).__name__}")
     text = str(name_or_path)
     path = Path(text)
     if not (path.suffix == ".toml" or path.parent != Path(".") or path.is_file()):
@@ -239,8 +249,12 @@ def load_preset(name_or_path="default"):
     if not path.is_file():
         raise PresetError("solver", f"no such preset file {text!r}")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        text = read_input_text(path, "solver")
+    except ValueError as exc:
+        raise PresetError("solver", str(exc).partition(": ")[2]) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
         raise PresetError("solver", f"{path} is not valid TOML: {exc}") from None
     for key in data:
         if key not in ("description", "mesh", "ipopt"):

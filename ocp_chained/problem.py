@@ -16,6 +16,8 @@ import copy
 import inspect
 import json
 import math
+import os
+import re
 import tomllib
 from pathlib import Path
 
@@ -23,7 +25,8 @@ import casadi as ca
 import numpy as np
 
 from . import expressions, signals, toml_writer
-from .io import python_values
+from .arguments import describe
+from .io import python_values, read_input_text
 from .ipopt_options import check_ipopt_options
 from .models import get_model, model_factory, model_kinds, register_plugin
 from .models.uncertain import validate_uncertainty
@@ -31,7 +34,7 @@ from .plugins import is_module_kind, resolve_module_kind
 from .reference import Reference
 from .resources import builtin_names, builtin_path
 
-__all__ = ["Problem", "ProblemError", "load_problem", "apply_overrides"]
+__all__ = ["Problem", "ProblemError", "ProblemArgumentError", "load_problem", "apply_overrides", "as_problem"]
 
 
 class ProblemError(ValueError):
@@ -75,6 +78,142 @@ _CUSTOM_KEYS = ("states", "inputs", "dynamics", "outputs")
 # read); the state of the [physical] plant, mapped through its transform and the error map.
 INITIAL_KEYS = ("x0", "model_x0", "plant_x0", "physical_x0")
 SCHEMES = ("radau", "legendre")
+# The description of every key of _SCHEMA (and of [output_reference], whose keys
+# signals.validate checks): table -> {key: (type, default, meaning)}, default None where the
+# key is required or absent means "not given". Only the documentation reads it
+# (ocp_chained.schema_docs renders the problem-file reference, and fails on a key of
+# _SCHEMA without a description); validation reads _SCHEMA alone.
+SCHEMA_DESCRIPTIONS = {
+    "": {
+        "name": ("string", "the file stem", "A short name (at most 200 characters), shown in results and reports."),
+        "description": ("string", '""', "What the problem is, citing its paper by key and equation "
+                        "(at most 10000 characters)."),
+        "model": ("table", None, "The model whose state (or tracking error) is x."),
+        "horizon": ("table", None, "The time interval [t0, tf]."),
+        "boundary": ("table", None, "The initial state and the optional final conditions."),
+        "cost": ("table", None, "The cost J."),
+        "reference": ("table", None, "Makes it a tracking problem: x is the tracking error of the model "
+                      "with respect to the reference x_d driven by u_d(t), u the feedback v = u - u_d."),
+        "physical": ("table", None, "A physical plant with a transform into the model, used by the "
+                     "closed-loop simulation."),
+        "bounds": ("table", None, "Bounds on the inputs and states."),
+        "mesh": ("table", None, "Overrides of the solver preset's collocation mesh."),
+        "uncertainty": ("table", None, "What a robust law may know of the plant: ranges name = [min, max] "
+                        "(0 < min <= max) of the model's (or [physical]'s) scalar parameters; for "
+                        "uncertain_chained the gain ranges d, and growth coefficients gamma0 = [a, b] and "
+                        "gamma = [[a, b], ...]. The true values stay in model.params."),
+        "output_reference": ("table", None, "A C^2 output reference y_r(t) for one state; the problem "
+                             "state is then the error state (y_r and y_r' subtracted). Not with [reference]."),
+        "simulation": ("table", None, "How closed loops are simulated: adaptive (CVODES) or fixed-step "
+                       "sampled data."),
+        "constraints": ("table", None, "Path constraints."),
+        "ipopt": ("table", None, "Further Ipopt options, e.g. mu_strategy = \"adaptive\" (validated by Ipopt)."),
+        "guess": ("table", None, "The solver's initial guess."),
+        "laws": ("table of tables", None, "[laws.NAME]: parameters of the law NAME (ocp-chained list --laws; "
+                 "checked against the law)."),
+    },
+    "model": {
+        "kind": ("string", None, "A registered model (ocp-chained list), \"custom\", or "
+                 "\"pkg.module:factory\" (only with --allow-module)."),
+        "params": ("table", "the factory's defaults", "The model's parameters (numbers may be constant "
+                   "expressions); for a custom model, named constants of its expressions."),
+        "error": ("string", "the model's first error kind", "Tracking error: \"group\" (x_d^-1 * x) or "
+                  "\"conventional\" (x - x_d); tracking problems only."),
+        "states": ("list of strings", None, "A custom model's state names (required for \"custom\")."),
+        "inputs": ("list of strings", None, "A custom model's input names (required for \"custom\")."),
+        "dynamics": ("list of expressions", None, "A custom model's x' = f(t, x, u), one expression of t, "
+                     "the states, inputs and params per state (required for \"custom\")."),
+        "outputs": ("list of expressions", "the full state", "A custom model's outputs y = h(x)."),
+    },
+    "physical": {
+        "kind": ("string", None, "A registered model with a transform into [model]'s kind and dimension."),
+        "params": ("table", "the factory's defaults", "The plant's parameters (the true values)."),
+    },
+    "horizon": {
+        "t0": ("number or expression", "0", "Initial time."),
+        "tf": ("number, expression or \"free\"", None, "Final time, greater than t0; \"free\": an NLP "
+               "variable (problems without [reference])."),
+        "tf_bounds": ("[lo, hi]", None, "Bounds t0 < lo < hi of a free final time (required with it)."),
+        "tf_guess": ("number", "the middle of tf_bounds", "Initial guess of a free final time."),
+    },
+    "boundary": {
+        "x0": ("list of numbers", None, "Initial state in the problem's coordinates (the tracking error "
+               "of a tracking problem); exactly one of x0, model_x0, plant_x0, physical_x0."),
+        "model_x0": ("list of numbers", None, "Initial state of the model, mapped through the error "
+                     "definition (tracking problems)."),
+        "plant_x0": ("list of numbers", None, "The former name of model_x0, still read."),
+        "physical_x0": ("list of numbers", None, "Initial state of the [physical] plant, mapped through "
+                        "its transform (chart checked)."),
+        "xf": ("list of numbers or \"free\"", None, "Fixed final state; \"free\" components are left free."),
+        "terminal": ("list of expressions", "[]", "Terminal constraints h(T, x(T)) = 0; names: the "
+                     "states, t (the final time), params."),
+    },
+    "cost": {
+        "Q": ("diagonal list or matrix", "zero", "State weight of L = 1/2 (x - x_ref)'Q(x - x_ref) + "
+              "1/2 (u - u_ref)'R(u - u_ref) (symmetric, positive semidefinite)."),
+        "R": ("diagonal list or matrix", None, "Input weight; positive definite unless every input is bounded."),
+        "terminal": ("\"none\", \"riccati\", diagonal list or matrix", '"none"', "Terminal weight S of "
+                     "1/2 x(T)'S x(T); \"riccati\" (tracking problems): S from the differential Riccati equation."),
+        "time": ("number >= 0", "0", "Minimum time: J gets + time * tf (free final time only)."),
+        "x_ref": ("list of numbers or expressions of t", "zero", "State target in L (not for tracking problems)."),
+        "u_ref": ("list of numbers or expressions of t", "zero", "Input target in L (not for tracking problems)."),
+        "lagrange": ("expression", None, "Added to L: any expression of t, the states and inputs."),
+        "mayer": ("expression", None, "Added to J: any expression of t (= T) and the states at T."),
+    },
+    "constraints": {
+        "path": ("list of expressions", "[]", "g(t, x, u) <= 0 at every collocation point."),
+        "names": ("list of strings", '"path[i]"', "Names of the path constraints, one per constraint."),
+    },
+    "guess": {
+        "x": ("list of expressions of s", None, "Initial guess of the states, s = (t - t0)/(tf - t0)."),
+        "u": ("list of expressions of s", None, "Initial guess of the inputs."),
+    },
+    "reference": {
+        "u": ("list of expressions of t", None, "The reference inputs u_d(t), one per input."),
+        "x0": ("list of numbers", "zero", "The reference's initial state x_d(t0)."),
+    },
+    "bounds": {
+        "u_min": ("list of numbers or \"-inf\"", "no bound", "Lower bounds of the inputs."),
+        "u_max": ("list of numbers or \"inf\"", "no bound", "Upper bounds of the inputs."),
+        "x_min": ("list of numbers or \"-inf\"", "no bound", "Lower bounds of the states."),
+        "x_max": ("list of numbers or \"inf\"", "no bound", "Upper bounds of the states."),
+    },
+    "mesh": {
+        "N": ("integer", "the preset's", "Number of mesh intervals (1 to 100000, MAX_INTERVALS)."),
+        "degree": ("integer", "the preset's", "Collocation points per interval (1 to 9)."),
+        "scheme": ("string", "the preset's", "Collocation points: \"radau\" or \"legendre\"."),
+        "grid": ("list of numbers", "uniform", "Normalised mesh breakpoints 0 = s_0 < ... < s_N = 1."),
+        "grid_file": ("string", None, "A file of normalised breakpoints (white space or commas), relative "
+                      "to the problem file; not with grid."),
+        "refine": ("boolean", "the preset's", "Adaptive mesh refinement: intervals above the tolerance are split."),
+        "tolerance": ("number", "the preset's", "The mesh error estimate an \"optimal\" status requires."),
+        "max_rounds": ("integer", "the preset's", "Refinement rounds at most."),
+        "max_intervals": ("integer", "the preset's", "Mesh intervals at most during refinement."),
+    },
+    "simulation": {
+        "integrator": ("string", None, "\"adaptive\" (CVODES with located events) or \"fixed\" (fixed-step "
+                       "sampled data: zero-order hold, RK4 plant, Euler observers)."),
+        "h": ("number", None, "Step of the fixed-step loop (s): at most a tenth of the horizon, dividing it."),
+        "open_loop_until": ("number", None, "u = 0 before this time while the observers run."),
+        "output_dt": ("number", None, "Output grid of the fixed-step loop (s)."),
+        "divergence_limit": ("number", None, "A run whose state or input exceeds it stops as \"diverged\"."),
+        "optimum_until": ("number", None, "The optimum is solved on [t0, optimum_until] and the laws are "
+                          "costed there (default: tf)."),
+    },
+    "output_reference": {
+        "state": ("string", None, "The tracked state's name."),
+        "rate": ("string", None, "The name of the state that is its time derivative."),
+        "type": ("string", None, "\"levels\" or \"sine\"."),
+        "levels": ("list of numbers", None, "levels: the levels y_0, ..., y_n."),
+        "times": ("list of numbers", None, "levels: the switch times t_1 < ... < t_n (one fewer than the levels)."),
+        "transition": ("number >= 0", None, "levels: duration of the quintic smoothstep transitions (0: steps)."),
+        "amplitude": ("number", None, "sine: the amplitude A."),
+        "omega": ("number > 0", None, "sine: the angular frequency."),
+        "start": ("number", "0", "sine: the start time t_s."),
+        "fade": ("number >= 0", None, "sine: the fade-in duration T_f (0: switched on at t_s)."),
+        "offset": ("number", "0", "sine: the offset added to the sine."),
+    },
+}
 
 
 # ---------------------------------------------------------------------------------------
@@ -98,9 +237,14 @@ def load_problem(name_or_path, overrides=None):
 
     Raises
     ------
+    TypeError
+        ``name_or_path`` neither a string, a path nor a dict (the message names it).
     ProblemError
-        With a message that names the offending field.
+        With a message that names the offending field (``overrides`` for overrides that
+        are not a dict).
     """
+    if not isinstance(name_or_path, (str, os.PathLike, dict)):
+        raise TypeError(f"name_or_path: expected a built-in problem name, a path or a dict, got {describe(name_or_path)}")
     if overrides is not None and not isinstance(overrides, dict):
         raise ProblemError("overrides", f"expected a dict of dotted key -> value, got {type(overrides).__name__}")
     overrides = python_values(overrides or {})
@@ -110,11 +254,11 @@ def load_problem(name_or_path, overrides=None):
         data, default, source = copy.deepcopy(name_or_path), "problem", None
     else:
         path = _resolve(name_or_path)
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise ProblemError(str(path), f"the file has {size} bytes; a problem file may have at most {MAX_FILE_BYTES}")
         try:
-            text = path.read_text(encoding="utf-8")
+            text = read_input_text(path, str(path), MAX_FILE_BYTES)
+        except ValueError as exc:
+            raise ProblemError(str(path), str(exc).partition(": ")[2]) from None
+        try:
             if path.suffix == ".json":  # a resolved problem saved by `ocp-chained show`
                 data = json.loads(text)
                 if not isinstance(data, dict):
@@ -306,9 +450,9 @@ def _mesh_grid(grid, grid_file, source):
         if not path.is_absolute() and source is not None:
             path = Path(source).parent / path
         try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ProblemError(field, f"cannot read {str(path)!r}: {exc.strerror or exc}") from None
+            text = read_input_text(path, field)
+        except ValueError as exc:
+            raise ProblemError(field, str(exc).partition(": ")[2]) from None
         try:  # numbers separated by white space or commas; nothing is evaluated
             grid = [float(v) for v in text.replace(",", " ").split()]
         except ValueError:
@@ -369,7 +513,9 @@ def _build_model(table, field):
             return get_model(kind, params=params, **extra)
         return get_model(kind, **params)
     except ValueError as exc:  # factories name their field; make it this table's
-        field_, _, message = str(exc).partition(": ")
+        field_, sep, message = str(exc).partition(": ")
+        if not sep or not re.fullmatch(r"[A-Za-z_][\w.\[\]]*", field_):  # a message naming no field: kept whole
+            field_, message = field, str(exc) or type(exc).__name__
         if not field_.startswith(field):
             field_ = field + field_[len("model"):] if field_.startswith("model") else field
         tail = field_[len(field) + 1:]
@@ -520,6 +666,12 @@ class Problem:
                 raise ProblemError("cost.terminal", "\"riccati\" needs a tracking problem")
         else:
             self.terminal, self.S = "matrix", _weight(term, nx, "cost.terminal", definite=False)
+        fixed = [] if self.xf is None else [i for i in range(nx) if not np.isnan(self.xf[i])]
+        if fixed and (self.terminal == "riccati" or (self.S is not None and np.any(self.S[np.ix_(fixed, fixed)] != 0))):
+            # x(T) is fixed there: 1/2 x(T)'S x(T) would only add a constant to J*
+            raise ProblemError("cost.terminal", f"weights the final-state component(s) {fixed} that boundary.xf "
+                               "fixes (there it only adds the constant 1/2 xf'S xf to J); weight only the "
+                               "components boundary.xf leaves \"free\", or drop boundary.xf")
         self.time_weight = _number(c.get("time", 0.0), "cost.time")
         if self.time_weight < 0:
             raise ProblemError("cost.time", f"must be >= 0 (a weight on the final time), got {self.time_weight:g}")
@@ -976,3 +1128,41 @@ class Problem:
         kind = "tracking" if self.is_tracking else "regulation"
         return (f"<Problem {self.name!r}: {self.model.kind} ({kind}), nx={self.nx}, nu={self.nu}, "
                 f"t in [{self.t0:g}, {self.tf:g}]>")
+
+
+class ProblemArgumentError(TypeError, ValueError):
+    """A ``problem`` argument that is not a problem: a :class:`TypeError`, and also a
+    :class:`ValueError`, which :func:`~ocp_chained.solve_optimal` raised for it before the
+    door checks (kept for callers that catch that)."""
+
+
+def as_problem(value, name="problem", loadable=False):
+    """The door check of a problem argument.
+
+    Parameters
+    ----------
+    value : object
+        A :class:`Problem`; with ``loadable`` also a built-in name or a path, loaded with
+        :func:`load_problem`.
+    name : str, default "problem"
+        The argument's name, which starts the message.
+    loadable : bool, default False
+        Accept names and paths (where the function's documentation says so).
+
+    Returns
+    -------
+    Problem
+
+    Raises
+    ------
+    TypeError
+        ``"problem: expected a Problem ..., got <type>"`` (a :class:`ProblemArgumentError`).
+    ProblemError
+        For a name or path that does not load.
+    """
+    if isinstance(value, Problem):
+        return value
+    if loadable and isinstance(value, (str, os.PathLike)):
+        return load_problem(value)
+    what = "a Problem, a built-in name or a path" if loadable else "a Problem (ocp_chained.load_problem(...))"
+    raise ProblemArgumentError(f"{name}: expected {what}, got {type(value).__name__}")

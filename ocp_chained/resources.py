@@ -8,14 +8,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .arguments import as_choice
+
 _PACKAGE = Path(__file__).resolve().parent
 KINDS = ("problems", "solvers")
 
 
 def builtin_dir(kind: str) -> Path | None:
-    """The folder holding the built-in ``kind`` ("problems" or "solvers") files."""
-    if kind not in KINDS:
-        raise ValueError(f"unknown resource kind {kind!r}")
+    """The folder holding the built-in ``kind`` ("problems" or "solvers") files (TypeError
+    or ValueError ``"kind: ..."`` for another ``kind``)."""
+    as_choice(kind, "kind", KINDS)
     for folder in (_PACKAGE / kind, _PACKAGE.parent / kind):
         if folder.is_dir() and any(folder.glob("*.toml")):
             return folder
@@ -23,7 +25,21 @@ def builtin_dir(kind: str) -> Path | None:
 
 
 def builtin_names(kind: str) -> list[str]:
-    """Names (file stems) of the built-in ``kind`` files, sorted."""
+    """Names (file stems) of the built-in ``kind`` files, sorted.
+
+    Parameters
+    ----------
+    kind : {"problems", "solvers"}
+
+    Returns
+    -------
+    list of str
+
+    Raises
+    ------
+    TypeError, ValueError
+        ``"kind: expected 'problems' or 'solvers', got ..."``.
+    """
     folder = builtin_dir(kind)
     return sorted(p.stem for p in folder.glob("*.toml")) if folder else []
 

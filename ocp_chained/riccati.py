@@ -28,14 +28,17 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from .arguments import as_choice, as_int, as_number
 from .dense import CompiledFlow
 from .ltv import TimeMatrix, nominal_system, split_applies, split_weights
-from .problem import ProblemError
+from .problem import ProblemError, as_problem
 
 __all__ = ["solve_riccati", "solve_dre", "solve_periodic_dre", "solve_are", "DRESolution",
            "ChainedRiccati", "terminal_weight", "problem_riccati"]
 
 METHOD, RTOL, ATOL = "auto", 1e-12, 1e-14
+METHODS = ("auto", "cvodes", "RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+"""The integrators of the Riccati equation: CVODES (compiled) and SciPy's ``solve_ivp`` methods."""
 DENSE_TOL = 1e-10  # relative accuracy asked of P(t) between the compiled integrator's grid points
 REFERENCE_TOL = 1e-6  # the backward reference may depart this far from the forward one
 
@@ -214,6 +217,8 @@ class DRESolution:
 def _solver(rhs, method, rtol, atol):
     """``sweep(t_hi, t_lo, P_hi) -> (dense output, nfev, method used)`` of the chosen integrator
     (``"auto"``: CVODES, or LSODA for a sweep where CVODES fails)."""
+    as_choice(method, "method", METHODS)
+    rtol, atol = as_number(rtol, "rtol", positive=True), as_number(atol, "atol", positive=True)
     compiled = all(M.compiled for M in (rhs.A, rhs.B, rhs.Q, rhs.R))
     if method == "auto" and not compiled:
         method = "LSODA"
@@ -447,15 +452,22 @@ def solve_riccati(problem, *, horizon="infinite", period=None, horizon_factor=3.
         For ``cost.Q`` / ``cost.R`` without the split's diagonal structure (with
         ``nominal="split"`` or ``"auto"``), or ``cost.terminal = "riccati"`` with
         ``horizon="finite"``.
-    ValueError
-        For a bad option, naming it.
+    TypeError, ValueError
+        For a bad argument, naming it (``problem`` not a Problem: TypeError).
     """
-    if horizon not in ("infinite", "finite"):
-        raise ValueError(f"horizon: expected 'infinite' or 'finite', got {horizon!r}")
-    if period is not None and (horizon == "finite" or not float(period) > 0):
-        raise ValueError(f"period: expected a positive number with horizon='infinite', got {period!r}")
-    if not horizon_factor > 0:
-        raise ValueError(f"horizon_factor: expected a positive number, got {horizon_factor!r}")
+    problem = as_problem(problem)
+    as_choice(horizon, "horizon", ("infinite", "finite"))
+    if period is not None:
+        if horizon == "finite":
+            raise ValueError(f"period: expected a positive number with horizon='infinite', got {period!r}")
+        as_number(period, "period", positive=True)
+    horizon_factor = as_number(horizon_factor, "horizon_factor", positive=True)
+    as_choice(nominal, "nominal", ("auto", "split", "jacobian"))
+    as_choice(method, "method", METHODS)  # (solve_dre checks these again: it is public too)
+    as_number(rtol, "rtol", positive=True)
+    as_number(atol, "atol", positive=True)
+    as_number(tol, "tol", positive=True)
+    as_int(max_periods, "max_periods", lo=1)
     if horizon == "finite":
         if nominal == "split":
             raise ValueError("nominal: 'split' (P = diag(p1, P2), p1 = sqrt(q1 r1)) is the "

@@ -21,8 +21,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .arguments import as_choice, as_floats, as_int, as_number
 from .dense import cvodes_options
 from .laws.hybrid import HybridLaw
+from .problem import as_problem
 from .riccati import terminal_weight
 
 __all__ = ["Simulator", "Trajectory", "simulate"]
@@ -98,8 +100,9 @@ class Simulator:
     """
 
     def __init__(self, problem, law, coordinates="model", rtol=1e-10, atol=1e-12):
-        if coordinates not in ("model", "physical"):
-            raise ValueError(f"coordinates: expected 'model' or 'physical', got {coordinates!r}")
+        problem = as_problem(problem)
+        as_choice(coordinates, "coordinates", ("model", "physical"))
+        rtol, atol = as_number(rtol, "rtol", positive=True), as_number(atol, "atol", positive=True)
         if coordinates == "physical" and problem.physical is None:
             raise ValueError(f"coordinates: problem {problem.name!r} has no [physical] plant")
         fn = getattr(law, "fn", None)
@@ -109,7 +112,7 @@ class Simulator:
             raise ValueError(f"law: {law.name!r} was built for a problem with {fn.size1_in(1)} states and "
                              f"{fn.size1_out(0)} inputs, not for {problem.name!r} ({problem.nx} and {problem.nu})")
         self.problem, self.law, self.coordinates = problem, law, coordinates
-        self.rtol, self.atol = float(rtol), float(atol)
+        self.rtol, self.atol = rtol, atol
         self._sampled = None
         if problem.sampled_data:  # [simulation]: the sampled-data loop
             from .sampled import SampledSimulator  # (it builds on Trajectory, defined here)
@@ -328,13 +331,13 @@ class Simulator:
         if self._sampled is not None:
             return self._sampled.run(x0=x0, xhat0=xhat0)
         p = self.problem
-        grid = np.linspace(p.t0, p.tf, int(n_points)) if t is None else np.asarray(t, dtype=float)
+        grid = np.linspace(p.t0, p.tf, as_int(n_points, "n_points", lo=2)) if t is None else as_floats(t, "t")
         if grid.ndim != 1 or grid.size < 2 or np.any(np.diff(grid) <= 0):
             raise ValueError("t: expected an increasing grid of at least two times")
         if abs(grid[0] - p.t0) > 1e-12 * max(1.0, abs(p.t0)) or grid[-1] > p.tf + 1e-9 * (p.tf - p.t0):
             raise ValueError(f"t: the grid must start at t0 = {p.t0:g} and end by tf = {p.tf:g}, "
                              f"got [{grid[0]:g}, {grid[-1]:g}]")
-        x0 = p.x0 if x0 is None else np.asarray(x0, dtype=float).ravel()
+        x0 = p.x0 if x0 is None else as_floats(x0, "x0").ravel()
         if x0.shape != (p.nx,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"x0: expected {p.nx} finite numbers (the problem's state), got {x0.tolist()!r}")
         nq, nh, nxd = self._sizes
@@ -416,5 +419,11 @@ def simulate(problem, law, coordinates="model", t=None, n_points=2001, x0=None, 
     Returns
     -------
     Trajectory
+
+    Raises
+    ------
+    TypeError, ValueError
+        For a bad argument, naming it (``problem`` not a Problem: TypeError; ``law`` not a
+        law of this problem: ValueError).
     """
     return Simulator(problem, law, coordinates, rtol, atol).run(x0=x0, t=t, n_points=n_points)

@@ -11,6 +11,18 @@ def record(record_property, name, value):
     record_property(name, value)
 
 
+def benchmark(name):
+    """The module ``benchmarks/NAME.py`` (the benchmarks are scripts, not a package)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(name, Path(__file__).resolve().parent.parent / "benchmarks"
+                                                  / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def dm(x):
     """A CasADi value as a flat float array."""
     return np.asarray(ca.DM(x).full(), dtype=float).ravel()

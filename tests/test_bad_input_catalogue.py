@@ -4,6 +4,7 @@ Python API raises ``ValueError`` (``ProblemError``) naming the argument.
 """
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -32,6 +33,8 @@ def files(tmp_path_factory):
     (d / "broken.toml").write_text("[model\nkind = 'chained'\n")
     (d / "deep.toml").write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
     (d / "a_file").write_text("not a folder")
+    os.mkfifo(d / "fifo")  # a reader of it would block
+    (d / "big.txt").write_text("0 " * (1 << 20) + "1\n")  # over the 1 MiB of an input file
     (d / "ma57.toml").write_text('[mesh]\nscheme = "radau"\ndegree = 3\nN = 20\n'
                                  '[ipopt]\ntol = 1e-8\nmax_iter = 50\nprint_level = 0\nlinear_solver = "ma57"\n')
     return d
@@ -39,6 +42,7 @@ def files(tmp_path_factory):
 
 S = "--set"
 SOLVE = ["solve", "--quiet", "--no-checks"]
+SWEEP = ["sweep", "--quiet"]
 # (label, command, problem, extra args, the field the one line must name)
 CASES = [
     ("unknown problem", SOLVE, "no_such_problem", [], "PROBLEM"),
@@ -128,6 +132,56 @@ CASES = [
     ("guess law not compared", ["compare", "--quiet", "--no-checks"], "car_tracking",
      ["--laws", "sfso", "--guess-law", "sfno"], "--guess-law"),
     ("empty law list", ["report", "--quiet", "--no-checks"], "car_tracking", ["--laws", ","], "--laws"),
+    # hardening, second round (issue 28): options that touch files or change what is solved,
+    # inputs that are not regular files, sizes checked before work, values that are not finite
+    ("ipopt output_file in show", ["show"], "chained_steering", [S, 'ipopt.output_file="{files}/X"'],
+     "ipopt.output_file"),
+    ("--ipopt output_file", SOLVE, "bryson_denham", ["--ipopt", "output_file=X"], "ipopt.output_file"),
+    ("ipopt option_file_name", ["show"], "bryson_denham", [S, 'ipopt.option_file_name="X"'], "ipopt.option_file_name"),
+    ("ipopt library to load", ["show"], "bryson_denham", [S, 'ipopt.hsllib="X.so"'], "ipopt.hsllib"),
+    ("ipopt any *_file", ["show"], "bryson_denham", [S, 'ipopt.some_file="X"'], "ipopt.some_file"),
+    ("ipopt maximise", SOLVE, "min_time_double_integrator", ["--ipopt", "obj_scaling_factor=-1"],
+     "ipopt.obj_scaling_factor"),
+    ("ipopt maximise in the file", ["show"], "min_time_double_integrator", [S, "ipopt.obj_scaling_factor=-1"],
+     "ipopt.obj_scaling_factor"),
+    ("ipopt bounds counted infinite", SOLVE, "bryson_denham_bounded", ["--ipopt", "nlp_upper_bound_inf=0.01"],
+     "ipopt.nlp_upper_bound_inf"),
+    ("ipopt barrier target", SOLVE, "bryson_denham_bounded", ["--ipopt", "mu_target=0.1"], "ipopt.mu_target"),
+    ("ipopt relaxed fixed variables", SOLVE, "bryson_denham", ["--ipopt", "fixed_variable_treatment=relax_bounds"],
+     "ipopt.fixed_variable_treatment"),
+    ("ipopt integer overflow", SOLVE, "bryson_denham", ["--ipopt", "max_iter=1000000000000"], "ipopt.max_iter"),
+    ("grid file is a device", ["show"], "car_tracking", [S, 'mesh.grid_file="/dev/zero"'], "mesh.grid_file"),
+    ("grid file is a FIFO", ["show"], "car_tracking", [S, 'mesh.grid_file="{files}/fifo"'], "mesh.grid_file"),
+    ("grid file is a folder", ["show"], "car_tracking", [S, 'mesh.grid_file="{files}"'], "mesh.grid_file"),
+    ("grid file too large", ["show"], "car_tracking", [S, 'mesh.grid_file="{files}/big.txt"'], "mesh.grid_file"),
+    ("custom model too many states", ["show"], "bryson_denham",
+     [S, "model.states=" + json.dumps([f"s{i}" for i in range(101)])], "model.states"),
+    ("law value infinite", ["compare", "--quiet", "--no-checks"], "car_tracking",
+     ["--law-set", "ofso.delta=Infinity"], "laws.ofso.delta"),
+    ("show checks law tables", ["show"], "car_tracking", [S, "laws.backstepping.bogus=1"], "laws.backstepping.bogus"),
+    ("export table too large", ["export", "--law", "sfno"], "car_tracking", [S, "horizon.tf=1e5"], "horizon.tf"),
+    ("export unknown law", ["export", "--law", "nosuch"], "car_tracking", [], "--law: unknown law"),
+    ("--law-set of a law not compared", ["compare", "--quiet", "--no-checks"], "car_tracking",
+     ["--laws", "sfso", "--law-set", "ofso.delta=-1"], "--law-set ofso.delta"),
+    ("--law-set of a law that does not apply", ["report", "--quiet", "--no-checks"], "car_tracking",
+     ["--law-set", "backstepping.k1=3"], "--law-set backstepping.k1"),
+    ("--law-set of a law not exported", ["export", "--law", "sfno"], "car_tracking",
+     ["--law-set", "ofso.delta=0.1"], "--law-set ofso.delta"),
+    ("terminal weight on a fixed final state", ["show"], "bryson_denham", [S, "cost.terminal=[1,1]"],
+     "cost.terminal"),
+    ("sweep law that does not apply", SWEEP, "car_tracking", ["--over", "boundary.x0[0]=[-3,-2]", "--laws",
+                                                              "backstepping"], "--laws"),
+    ("sweep unknown law key", SWEEP, "car_tracking", ["--over", "laws.ofso.bogus=[1,2]", "--laws", "ofso"],
+     "--over laws.ofso.bogus=1"),
+    ("sweep invalid law value", SWEEP, "ppr_tracking", ["--over", "laws.backstepping.k1=[-1,1]", "--laws",
+                                                        "backstepping"], "--over laws.backstepping.k1=-1"),
+    ("sweep logspace overflow", SWEEP, "car_tracking", ["--over", "horizon.tf=logspace(0,400,3)"], "--over horizon.tf"),
+    ("sweep scheduler not a URL", SWEEP, "car_tracking", ["--over", "horizon.tf=[5]", "--scheduler", "notaurl"],
+     "--scheduler"),
+    ("sweep scheduler ucx", SWEEP, "car_tracking", ["--over", "horizon.tf=[5]", "--scheduler", "ucx://x:1"],
+     "--scheduler"),
+    ("sweep scheduler inproc", SWEEP, "car_tracking", ["--over", "horizon.tf=[5]", "--scheduler", "inproc://x"],
+     "--scheduler"),
 ]
 
 

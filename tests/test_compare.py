@@ -69,7 +69,8 @@ def test_ppr_backstepping_comparison(ppr_comparison):
 
 
 def test_written_files_follow_the_contract(car_comparison, tmp_path):
-    jpath, npath = write_comparison(car_comparison, tmp_path)
+    jpath, npath, tpath = write_comparison(car_comparison, tmp_path)
+    assert tpath.read_text().startswith("% car\\_tracking")
     data = json.loads(jpath.read_text())
     assert data["problem"] == "car_tracking"
     assert set(data["optimal"]) >= {"cost", "status"}

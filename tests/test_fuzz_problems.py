@@ -1,13 +1,9 @@
 """Fuzzed problem files (issue 15): 320 seeded mutations of the built-in problems give exit 0
 or exit 2 with one line, never a traceback, never a hang (30 s each). The larger run is
 ``python benchmarks/fuzz_problems.py --n 1400``."""
-import importlib.util
-from pathlib import Path
+from helpers import benchmark
 
-_SPEC = importlib.util.spec_from_file_location(
-    "fuzz_problems", Path(__file__).resolve().parent.parent / "benchmarks" / "fuzz_problems.py")
-fuzz = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(fuzz)
+fuzz = benchmark("fuzz_problems")
 
 N = 320
 

@@ -15,6 +15,9 @@ HOOKS = {
     ("ocp_chained.compare", "ocp_chained.report.figures"),  # Comparison.plot
     ("ocp_chained.optimal.solution", "ocp_chained.notebook"),        # OptimalSolution._repr_html_
     ("ocp_chained.optimal.solution", "ocp_chained.report.figures"),  # OptimalSolution.plot
+    ("ocp_chained.notebook", "ocp_chained.report.figure_data"),  # SavedComparison.plot
+    ("ocp_chained.notebook", "ocp_chained.report.figures"),      # SavedComparison.plot
+    ("ocp_chained.sweep", "ocp_chained.report.sweep"),           # Sweep.plot
 }
 
 

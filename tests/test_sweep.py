@@ -247,7 +247,7 @@ def test_each_optimum_starts_from_the_nearest_finished_point_of_its_chunk():
     (["--over", "boundary.y0=[1,2]"], "boundary.y0"),
     (["--over", "boundary.x0[0]=linspace(1,2)"], "boundary.x0[0]=linspace(1,2)"),
     (["--over", "boundary.x0[0]=[]"], "boundary.x0[0]=[]: the grid is empty"),
-    (["--over", "horizon.tf=[5,-1]"], "horizon.tf=-1.0 (point 1)"),
+    (["--over", "horizon.tf=[5,-1]"], "horizon.tf=-1 (point 1)"),  # (a JSON integer stays one)
     (["--over", "horizon.tf=[5]", "--laws", "nope"], "unknown law 'nope'"),
     (["--over", "boundary.x0[7]=[1]"], "boundary.x0[7]"),
     (["--over", "horizon.tf=linspace(1,2,1001)", "--over", "boundary.x0[0]=linspace(0,1,1000)"], "at most"),

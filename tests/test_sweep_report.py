@@ -2,6 +2,7 @@
 these tests do not depend on the engine's speed; one end-to-end test on a small real sweep."""
 import base64
 import csv
+import hashlib
 import json
 import re
 import shlex
@@ -64,6 +65,10 @@ def write_sweep(folder, over, laws, row, combine="product", optimum=True, comple
             else:
                 arrays[c] = np.array([np.nan if v == "" else float(v) for v in cells])
         np.savez(folder / "sweep.npz", **arrays)
+    if complete:  # committed as the engine commits a finished sweep: a manifest of its files
+        files = {name: hashlib.sha256((folder / name).read_bytes()).hexdigest()
+                 for name in ("sweep.json", "sweep.csv", "sweep.npz") if (folder / name).is_file()}
+        (folder / "manifest.json").write_text(json.dumps({"run": "test-run", "files": files}))
     return folder
 
 

@@ -10,13 +10,16 @@ measured output and say so by carrying an :class:`Observer`.
 from __future__ import annotations
 
 import inspect
+import math
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
+from ..arguments import describe
 from ..fastcall import FastFunction
 from ..plugins import LAW_GROUP, guarded_applies, load_entry_points
+from ..problem import as_problem
 
 
 @dataclass(frozen=True)
@@ -196,10 +199,14 @@ def applicable_laws(problem):
     return [name for name, entry in _registry().items() if entry[2](problem)]
 
 
-def law_factory(name):
-    """The factory registered under ``name`` (ValueError naming the known laws otherwise)."""
+def law_factory(name, argument="--laws"):
+    """The factory registered under ``name`` (TypeError for a name that is not a string,
+    ValueError naming the known laws for an unknown one; the message starts with
+    ``argument``, the name of the argument that gave it)."""
+    if not isinstance(name, str):
+        raise TypeError(f"{argument}: expected a law's name (ocp_chained.laws.law_names()), got {describe(name)}")
     if name not in _registry():
-        raise ValueError(f"--laws: unknown law {name!r}; expected one of {sorted(_LAWS)}")
+        raise ValueError(f"{argument}: unknown law {name!r}; expected one of {sorted(_LAWS)}")
     return _LAWS[name][0]
 
 
@@ -220,11 +227,14 @@ def make_law(name, problem, **params):
 
     Raises
     ------
+    TypeError
+        ``name`` not a string, or ``problem`` not a Problem (the message names it).
     ValueError
         For an unknown law (listing the known ones), a law that does not apply to the
         problem, or an unknown parameter.
     """
-    factory = law_factory(name)
+    factory = law_factory(name, "name")
+    problem = as_problem(problem)
     allowed = [p for p in inspect.signature(factory).parameters if p != "problem"]
     for key in params:
         if key not in allowed:
@@ -347,7 +357,20 @@ def check_law_params(name, params, field):
         if not ok:
             raise ValueError(f"{field}.{key}: expected a value like the default {default!r} "
                              f"({type(default).__name__}), got {value!r}")
+        if not _finite(value):
+            raise ValueError(f"{field}.{key}: expected finite numbers, got {value!r}")
     return dict(params)
+
+
+def _finite(value):
+    """Whether every number in ``value`` (nested lists and tables too) is finite."""
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, (list, tuple)):
+        return all(_finite(v) for v in value)
+    if isinstance(value, dict):
+        return all(_finite(v) for v in value.values())
+    return True
 
 
 def law_params(problem, name):

@@ -1,12 +1,12 @@
 """Sub-optimal and near-optimal tracking laws of (n,2) chained systems ([NearOpt]).
 
-State feedback (Theorem 1, Theorem 2):
+State feedback (Theorem 1, Theorem 2)::
 
     v_sfso = -R^{-1} B' P(t) x_e                                             (39)
     v_sfno = v_sfso + [0; -(P2 B2)^+ Y_s]                                    (49), (52)
     Y_s    = -r1^{-1} p1 x1e [(A*)' P2 z + P2 G2(z)] + P2 F2 x1e              (53)
 
-Output feedback (Theorem 3), with the LTV observer (58)-(60) and ``x̂_e = (x1e, ẑ)``:
+Output feedback (Theorem 3), with the LTV observer (58)-(60) and ``x̂_e = (x1e, ẑ)``::
 
     v_ofso = -R^{-1} B' P(t) x̂_e                                             (70)
     v_ofno = v_ofso + [0; -(P2 B2)^+ Y_o]                                    (69), (71)
@@ -30,6 +30,10 @@ from .base import FeedbackLaw, register_law
 
 GRID_STEP = 0.01  # spacing of the P2 samples behind the B-spline (error ~ h^4)
 
+MAX_SPLINE_VALUES = 2_000_000
+"""The most numbers the P2 spline may hold (16 MB as doubles, about 50 MB as exported C):
+checked before the Riccati equation is solved."""
+
 
 def _check_problem(problem, law):
     if not split_applies(problem):
@@ -43,11 +47,15 @@ def riccati_spline(problem, riccati=None, step=GRID_STEP):
     ``P2`` is a cubic B-spline through samples of the Riccati solution on
     ``[t0, tf]`` (a little beyond, so the integrator may step past ``tf``).
     """
-    if riccati is None:  # the problem's one Riccati solution
-        riccati = problem_riccati(problem)
     n = problem.nx
     span = problem.tf - problem.t0
     K = int(np.ceil(1.02 * span / step)) + 1
+    if K * (n - 1) ** 2 > MAX_SPLINE_VALUES:
+        raise ValueError(f"horizon.tf: the near-optimal laws' Riccati spline would hold {K} samples of a "
+                         f"{n - 1}x{n - 1} matrix ({K * (n - 1) ** 2 * 8 / 1e6:.0f} MB), more than "
+                         f"{MAX_SPLINE_VALUES} numbers ({MAX_SPLINE_VALUES * 8 / 1e6:.0f} MB); shorten the horizon")
+    if riccati is None:  # the problem's one Riccati solution
+        riccati = problem_riccati(problem)
     grid = problem.t0 + np.linspace(0.0, 1.02 * span, K)
     P = np.asarray(riccati.P(grid)).reshape(K, n, n)
     P2 = P[:, 1:, 1:]

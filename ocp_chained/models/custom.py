@@ -13,9 +13,15 @@ from .registry import register
 from .base import build_model
 
 
+MAX_STATES = 100
+"""The most states (and inputs) of a custom model, as for the chained form (:mod:`.chained`)."""
+
+
 def _names(value, field):
     if not isinstance(value, (list, tuple)) or not value or not all(isinstance(v, str) for v in value):
         raise ValueError(f"{field}: expected a non-empty list of names, got {value!r}")
+    if len(value) > MAX_STATES:
+        raise ValueError(f"{field}: {len(value)} names; a custom model has at most {MAX_STATES}")
     if len(set(value)) != len(value):
         raise ValueError(f"{field}: names must be distinct, got {list(value)!r}")
     expressions.check_names(value, field)

@@ -6,12 +6,11 @@ optimum from one initial state to a neighbouring one (sweeps).
 """
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
+from ..arguments import as_bool, as_callable, as_int
 from ..presets import resolve_settings
-from ..problem import Problem, load_problem
+from ..problem import as_problem
 from .collocation import Collocation, CollocationScheme, check_memory, mesh_convergence
 from .continuation import NewtonContinuation
 from .mesh import refine_mesh
@@ -82,14 +81,17 @@ def solve_optimal(problem, *, solver="default", N=None, degree=None, scheme=None
     Raises
     ------
     TypeError
-        For an unknown keyword (Python names it).
+        For an unknown keyword (Python names it), or an argument of the wrong type (the
+        message names it; ``problem`` not a problem, name or path: also a ValueError).
     ValueError
         For invalid settings, mesh, guess or initial state (the message names the field).
     """
-    if isinstance(problem, (str, os.PathLike)):  # a built-in name or a problem file
-        problem = load_problem(problem)
-    elif not isinstance(problem, Problem):
-        raise ValueError(f"problem: expected a Problem, a built-in name or a path, got {type(problem).__name__}")
+    problem = as_problem(problem, loadable=True)  # a built-in name or a problem file is loaded
+    for flag, value in (("verbose", verbose), ("expand", expand), ("indirect", indirect)):
+        as_bool(value, flag)
+    if not isinstance(convergence, (bool, np.bool_)):
+        as_int(convergence, "convergence", lo=1)
+    as_callable(progress, "progress")
     settings = resolve_settings(problem, solver, N=N, degree=degree, scheme=scheme, tol=tol,
                                 max_iter=max_iter, refine=refine, tolerance=tolerance, ipopt=ipopt)
     N0 = (np.asarray(mesh).size - 1 if mesh is not None else

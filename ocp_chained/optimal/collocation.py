@@ -89,12 +89,14 @@ import casadi as ca
 import numpy as np
 
 from ..allocator import keep_freed_memory
+from ..arguments import as_choice, as_floats
 from ..fastcall import FastFunction
 from ..presets import resolve_settings
 from ..riccati import terminal_weight
 from .derivatives import assembled_derivatives, assembled_kkt_residual
 from .mesh import MeshErrorEstimator, lagrange_basis
 from .pmp import PMPCheck, costates_from_multipliers
+from .second_order import OptimalityConditions
 from .solution import OptimalSolution
 
 __all__ = ["CollocationScheme", "Collocation", "mesh_convergence", "estimated_memory", "check_memory",
@@ -183,7 +185,7 @@ class CollocationScheme:
 
 
 def _check_mesh(mesh, problem):
-    mesh = np.asarray(mesh, dtype=float)
+    mesh = as_floats(mesh, "mesh")
     if mesh.ndim != 1 or mesh.size < 2 or not np.all(np.isfinite(mesh)):
         raise ValueError("mesh: expected a 1-D array of at least 2 finite interval boundaries")
     if np.any(np.diff(mesh) <= 0):
@@ -249,8 +251,7 @@ class Collocation:
 
     def __init__(self, problem, settings=None, mesh=None, *, verbose=False, expand=False, derivatives="assembled"):
         start = time.perf_counter()
-        if derivatives not in ("assembled", "casadi"):
-            raise ValueError(f"derivatives: expected 'assembled' or 'casadi', got {derivatives!r}")
+        as_choice(derivatives, "derivatives", ("assembled", "casadi"))
         self.problem = p = problem
         self.settings = settings if settings is not None else resolve_settings(problem)
         s = self.settings
@@ -298,6 +299,7 @@ class Collocation:
         self._solver = ca.nlpsol("collocation", "ipopt", self._nlp, self._opts)
         # solves go through a buffer: no DM conversions of the NLP-sized vectors
         self._cold = FastFunction(self._solver)
+        self._conditions = None  # the certificate's KKT and inertia check, made at the first optimum
         self._warm = None  # the warm-started solver, likewise, made at the first warm start
         self._lam_T = self._terminal_costate()
         self._pmp = PMPCheck(problem, N, d)
@@ -583,7 +585,7 @@ class Collocation:
     def initial_state(self, x0=None):
         """``x0`` as a checked array (default: the problem's initial state)."""
         p = self.problem
-        x0 = p.x0 if x0 is None else np.asarray(x0, dtype=float).ravel()
+        x0 = p.x0 if x0 is None else as_floats(x0, "x0").ravel()
         if x0.shape != (p.nx,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"x0: expected {p.nx} finite numbers, got {x0!r}")
         return x0
@@ -664,6 +666,13 @@ class Collocation:
                           f"{self.settings.tolerance:.1e} (worst on [{self.mesh[k]:.6g}, {self.mesh[k + 1]:.6g}])")
         else:
             status = ipopt_status
+        second_order = None
+        if status == "optimal" and method == "ipopt":  # (the Newton continuation checks its own)
+            if self._conditions is None:
+                self._conditions = OptimalityConditions(self._solver, self.settings.tolerance, self.derivative_functions)
+            second_order = self._conditions.check(w, self.nlp_arguments(x0)["p"], lam_g, lam_x, self._nlp_bounds)
+            if second_order["verdict"] == "fail":
+                status, reason = "check_failed", second_order["reason"]
         if sc.end_is_point:
             t = np.concatenate([[p.t0], self.t_collocation])
             x = np.vstack([x0, xc.reshape(N * d, nx)])
@@ -688,7 +697,8 @@ class Collocation:
             x_mesh=x_mesh, lam_mesh=lam_mesh, pmp=pmp, hamiltonian=H,
             t_collocation=self.t_collocation.copy(), settings=self.settings.to_dict(),
             nlp={"x": w, "lam_x": lam_x, "lam_g": lam_g, "layout": self._layout},
-            ipopt_status=ipopt_status, mesh_error=mesh_error, tf=tf, status_reason=reason, method=method)
+            ipopt_status=ipopt_status, mesh_error=mesh_error, tf=tf, status_reason=reason, method=method,
+            optimality=second_order)
 
 
 def estimated_memory(problem, degree, N):

@@ -14,7 +14,7 @@ interpolatory quadrature on those ``Q`` points (exact for polynomials of degree
 ``Q - 1 = d + 2``, one more than the collocation itself). This is the estimate of the hp
 methods of GPOPS-II (Patterson and Rao, ACM TOMS 41(1), 2014): the collocation equations hold
 only at the ``d`` points, so a mesh that is too coarse for the solution shows up as a
-difference between ``X`` and ``X~`` in between them. The error of interval ``k`` is
+difference between ``X`` and ``X~`` in between them. The error of interval ``k`` is::
 
     e_k = max_i max_s |X~_i(s) - X_i(s)| / (1 + max_t |x_i(t)|),
 

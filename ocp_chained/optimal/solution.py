@@ -73,6 +73,11 @@ class OptimalSolution:
     refinement : list of dict or None
         The mesh-refinement history, one entry per round (``N``, ``estimate``, ``cost``,
         ``iterations``, ``status``), when the mesh was refined.
+    optimality : dict or None
+        The first- and second-order conditions checked at Ipopt's point
+        (:mod:`ocp_chained.optimal.second_order`: KKT error, inertia of the KKT matrix on
+        the active constraints, ``verdict``); None where they were not checked (not
+        converged, or a Newton continuation, which checks the inertia itself).
     status_reason : str
         Why the status is not ``"optimal"`` (empty when it is, and for Ipopt's own statuses).
     nlp : dict
@@ -107,6 +112,7 @@ class OptimalSolution:
     refinement: list | None = None
     status_reason: str = ""
     method: str = "ipopt"
+    optimality: dict | None = None
 
     @property
     def success(self):
@@ -122,6 +128,27 @@ class OptimalSolution:
     def _repr_html_(self):
         from ..notebook import solution_html
         return solution_html(self)
+
+    def to_frame(self, problem=None):
+        """The trajectory as a pandas DataFrame (``pip install "ocp_chained[pandas]"``): one
+        row per point of the solution grid, columns ``t``, the states, the inputs and the
+        costates ``lam_<state>``, with ``attrs["units"]`` and ``attrs["descriptions"]``
+        (:func:`ocp_chained.notebook.solution_frame`).
+
+        Parameters
+        ----------
+        problem : Problem, optional
+            Names the columns by its state and input names (default ``x1, ...``, ``u1, ...``).
+
+        Raises
+        ------
+        ImportError
+            Without pandas, naming the extra.
+        ValueError
+            ``"problem: ..."`` when its dimensions are not the solution's.
+        """
+        from ..notebook import solution_frame
+        return solution_frame(self, problem)
 
     def plot(self, kind="states", problem=None):
         """The optimal states or controls against time as a ``matplotlib.figure.Figure`` (the

@@ -10,6 +10,8 @@ metadata, so the same comparison gives byte-identical files.
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import io
 from dataclasses import dataclass
 
@@ -18,10 +20,9 @@ import numpy as np
 from matplotlib.figure import Figure as _MplFigure
 from matplotlib.ticker import FuncFormatter, NullFormatter, NullLocator
 
-from ..analysis import running_cost_history
-from ..models.second_order import ppr_lbar
-from .physical import physical_path
+from ..compare import riccati_eigenvalues  # noqa: F401 - the figures' eigenvalues, computed with the results
 from ..parallel import forked
+from .figure_data import FigureData
 from .render import thin
 
 DPI = 110
@@ -39,6 +40,68 @@ class Figure:
     source: str
     png: bytes
 
+    @property
+    def vector(self):
+        """The same figure as SVG or PDF bytes (drawn from the same matplotlib figure as
+        ``png``) when it was rendered inside :func:`figure_format`, else ``None``."""
+        return getattr(self.png, "vector", None)
+
+    @property
+    def vector_format(self):
+        """``"svg"`` or ``"pdf"`` with :attr:`vector`, else ``None``."""
+        return getattr(self.png, "vector_format", None)
+
+
+FIGURE_FORMATS = ("png", "svg", "pdf")
+"""The formats of ``ocp-chained report --figure-format``."""
+
+_FORMAT = contextvars.ContextVar("ocp_chained_figure_format", default="png")
+
+
+class Rendered(bytes):
+    """A figure's PNG bytes that also carry its SVG or PDF rendering (``vector``,
+    ``vector_format``): the same matplotlib figure saved twice, so both show the same artists."""
+
+    def __new__(cls, png, vector, vector_format):
+        obj = super().__new__(cls, png)
+        obj.vector, obj.vector_format = vector, vector_format
+        return obj
+
+    def __reduce__(self):  # (results of forked workers travel pickled)
+        return (Rendered, (bytes(self), self.vector, self.vector_format))
+
+
+@contextlib.contextmanager
+def figure_format(fmt="png"):
+    """Within the block, every report figure rendered (:func:`_png`) also carries its ``fmt``
+    rendering (``"svg"`` or ``"pdf"``; ``"png"``: nothing more), as :class:`Rendered` bytes.
+
+    Parameters
+    ----------
+    fmt : {"png", "svg", "pdf"}
+
+    Raises
+    ------
+    ValueError
+        ``"figure_format: ..."`` for another format.
+    """
+    if fmt not in FIGURE_FORMATS:
+        raise ValueError(f"figure_format: expected one of {list(FIGURE_FORMATS)}, got {fmt!r}")
+    token = _FORMAT.set(fmt)
+    try:
+        yield
+    finally:
+        _FORMAT.reset(token)
+
+
+def _vector(fig, fmt):
+    """``fig`` as deterministic SVG or PDF bytes (no date, fixed SVG ids)."""
+    buf = io.BytesIO()
+    meta = {"Date": None} if fmt == "svg" else {"CreationDate": None, "Producer": None}
+    with matplotlib.rc_context({"svg.hashsalt": "ocp_chained", "svg.fonttype": "path"}):
+        fig.savefig(buf, format=fmt, dpi=DPI, metadata={**meta, "Creator": None})
+    return buf.getvalue()
+
 
 def _subplots(nrows=1, ncols=1, figsize=(9, 3.6), **kw):
     fig = _MplFigure(figsize=figsize)
@@ -46,9 +109,12 @@ def _subplots(nrows=1, ncols=1, figsize=(9, 3.6), **kw):
 
 
 def _png(fig):
+    """``fig`` as PNG bytes; inside :func:`figure_format` ``("svg")`` or ``("pdf")``, a
+    :class:`Rendered` that also holds that rendering of the same figure."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
-    return buf.getvalue()
+    fmt = _FORMAT.get()
+    return buf.getvalue() if fmt == "png" else Rendered(buf.getvalue(), _vector(fig, fmt), fmt)
 
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
@@ -116,8 +182,8 @@ def _pixels(ax):
 def _law_lines(ax, comp, get, colors, optimum=None):
     if optimum is not None:
         ax.plot(*thin(*optimum, _pixels(ax)), **OPT_STYLE)
-    for name, res in comp.laws.items():
-        t, y = get(res)
+    for name, run in comp.laws.items():
+        t, y = get(run)
         ax.plot(*thin(t, y, _pixels(ax)), color=colors[name], lw=1.2, label=name)
 
 
@@ -131,7 +197,7 @@ def errors_figure(comp, colors, render=_png):
         if i >= n:
             ax.set_visible(False)
             continue
-        _law_lines(ax, comp, lambda r, i=i: (r.trajectory.t, r.trajectory.x[:, i]), colors,
+        _law_lines(ax, comp, lambda r, i=i: (r.t, r.x[:, i]), colors,
                    (opt.t, opt.x[:, i]))
         ax.set_ylabel(p.state_names[i])
         ax.grid(alpha=0.3)
@@ -147,7 +213,7 @@ def controls_figure(comp, colors, render=_png):
     p, opt = comp.problem, comp.optimal
     fig, axes = _subplots(p.nu, 1, figsize=(9, 2.2 * p.nu + 0.6), sharex=True, squeeze=False)
     for j, ax in enumerate(axes[:, 0]):
-        _law_lines(ax, comp, lambda r, j=j: (r.trajectory.t, r.trajectory.u[:, j]), colors,
+        _law_lines(ax, comp, lambda r, j=j: (r.t, r.u[:, j]), colors,
                    (opt.t, opt.u[:, j]))
         ax.set_ylabel(p.input_names[j])
         ax.grid(alpha=0.3)
@@ -160,9 +226,8 @@ def controls_figure(comp, colors, render=_png):
 
 def residue_figure(comp, colors, render=_png):
     fig, ax = _subplots(figsize=(9, 3.6))
-    for name, res in comp.laws.items():
-        e2 = np.sum(res.residue ** 2, axis=1)
-        ax.semilogy(*thin(res.trajectory.t, np.maximum(e2, 1e-30), _pixels(ax)), color=colors[name], lw=1.2,
+    for name, run in comp.laws.items():
+        ax.semilogy(*thin(run.t, np.maximum(run.residue_norm2, 1e-30), _pixels(ax)), color=colors[name], lw=1.2,
                     label=name)
     return _finish(fig, ax, "t", "||E(t)||²", "Optimality residue with λ = P(t) x", log=True, render=render)
 
@@ -170,8 +235,7 @@ def residue_figure(comp, colors, render=_png):
 def cost_figure(comp, colors, render=_png):
     opt = comp.optimal
     fig, ax = _subplots(figsize=(9, 3.6))
-    _law_lines(ax, comp, lambda r: (r.trajectory.t, r.trajectory.running_cost), colors,
-               (opt.t, running_cost_history(comp.problem, opt.t, opt.x, opt.u)))
+    _law_lines(ax, comp, lambda r: (r.t, r.running_cost), colors, (opt.t, opt.running_cost))
     return _finish(fig, ax, "t", "½∫₀ᵗ (x'Qx + u'Ru)", "Accumulated running cost", render=render)
 
 
@@ -194,31 +258,23 @@ def ucc_figure(ucc, render=_png):
 
 
 def car_path_figure(comp, colors, render=_png):
-    p, opt = comp.problem, comp.optimal
     fig, ax = _subplots(figsize=(7.5, 5.5))
-    ref = p.reference_state(np.linspace(p.t0, p.tf, 800))
+    ref, xo = comp.path.reference, comp.path.optimal
     ax.plot(ref[:, 0], ref[:, 1], color="black", lw=1.6, label="reference")
-    xo = physical_path(p, opt.t, opt.x, p.reference_state(opt.t))
     ax.plot(xo[:, 0], xo[:, 1], **{**OPT_STYLE, "lw": 1.6})
-    for name, res in comp.laws.items():
-        tr = res.trajectory
-        xp = physical_path(p, tr.t, tr.x, tr.xd)
-        ax.plot(xp[:, 0], xp[:, 1], color=colors[name], lw=1.1, label=name)
+    for name, run in comp.laws.items():
+        ax.plot(run.path[:, 0], run.path[:, 1], color=colors[name], lw=1.1, label=name)
     ax.set_aspect("equal", adjustable="datalim")
     return _finish(fig, ax, "x_c", "y_c", "Guide-point path in the plane", render=render)
 
 
 def ppr_snapshots_figure(comp, name, render=_png):
-    p = comp.problem
-    tr = comp.laws[name].trajectory
-    lbar = _ppr_lbar(p)
+    ppr = comp.ppr
+    lbar = ppr.lbar
     fig, ax = _subplots(figsize=(8, 5))
-    qd = physical_path(p, tr.t, np.zeros_like(tr.x), tr.xd)
+    qd = ppr.reference_path
     ax.plot(qd[:, 0], qd[:, 1], color="black", lw=1.0, ls="--", label="reference joint path")
-    ts = np.arange(tr.t[0], min(tr.t[-1], tr.t[0] + 8.0) + 1e-9, 0.25)
-    at = lambda a: np.array([np.interp(ts, tr.t, col) for col in a.T]).T  # noqa: E731
-    q = physical_path(p, ts, at(tr.x), at(tr.xd))
-    for rx, ry, th in q[:, :3]:
+    for rx, ry, th in ppr.snapshots:
         ax.plot([rx, rx + lbar * np.cos(th)], [ry, ry + lbar * np.sin(th)], color="tab:blue", lw=1)
         ax.plot(rx, ry, "o", mfc="none", color="tab:blue", ms=4)
     ax.set_aspect("equal", adjustable="datalim")
@@ -227,25 +283,20 @@ def ppr_snapshots_figure(comp, name, render=_png):
 
 
 def ppr_coordinates_figure(comp, name, mechanical, render=_png):
-    p = comp.problem
-    tr = comp.laws[name].trajectory
+    ppr = comp.ppr
     fig, (a1, a2) = _subplots(2, 1, figsize=(9, 5.4), sharex=True)
     styles = ("-", "--", "-.")
     if mechanical:
-        q = physical_path(p, tr.t, tr.x, tr.xd)
-        tau = physical_path(p, tr.t, tr.x, tr.xd, u=tr.u)
         for k, lab in enumerate(("r_x", "r_y", "θ")):
-            a1.plot(tr.t, q[:, k], ls=styles[k], label=lab)
+            a1.plot(ppr.t, ppr.q[:, k], ls=styles[k], label=lab)
         for k, lab in enumerate(("τ_x", "τ_y")):
-            a2.plot(tr.t, tau[:, k], ls=styles[k], label=lab)
+            a2.plot(ppr.t, ppr.tau[:, k], ls=styles[k], label=lab)
         a1.set_title(f"{name}: mechanical coordinates (27) and torques")
     else:
-        x = tr.x + tr.xd
-        ud = p.reference.ud_values(tr.t)
         for k, lab in enumerate(("x1", "x2", "x3")):
-            a1.plot(tr.t, x[:, 2 * k], ls=styles[k], label=lab)
+            a1.plot(ppr.t, ppr.chained_x[:, k], ls=styles[k], label=lab)
         for k, lab in enumerate(("u1", "u2")):
-            a2.plot(tr.t, ud[:, k] + tr.u[:, k], ls=styles[k], label=lab)
+            a2.plot(ppr.t, ppr.chained_u[:, k], ls=styles[k], label=lab)
         a1.set_title(f"{name}: second-order chained coordinates (32) and inputs")
     for ax in (a1, a2):
         ax.grid(alpha=0.3)
@@ -257,24 +308,12 @@ def ppr_coordinates_figure(comp, name, mechanical, render=_png):
 
 def observer_figure(comp, colors, render=_png):
     fig, ax = _subplots(figsize=(9, 3.4))
-    for name, res in comp.laws.items():
-        if res.law.observer is None:
+    for name, run in comp.laws.items():
+        if run.observer_error is None:
             continue
-        tr = res.trajectory
-        err = np.linalg.norm(tr.x[:, 1:] - tr.xhat, axis=1)
-        ax.semilogy(*thin(tr.t, np.maximum(err, 1e-30), _pixels(ax)), color=colors[name], lw=1.2, label=name)
+        ax.semilogy(*thin(run.t, np.maximum(run.observer_error, 1e-30), _pixels(ax)), color=colors[name], lw=1.2,
+                    label=name)
     return _finish(fig, ax, "t", "||z - ẑ||", "Observer estimation error", log=True, render=render)
-
-
-def riccati_eigenvalues(comp, num=600):
-    """``(t, eig)``: the eigenvalues of ``P(t)`` at ``num`` times on the horizon."""
-    p = comp.problem
-    t = np.linspace(p.t0, p.tf, num)
-    return t, np.linalg.eigvalsh(np.asarray(comp.riccati.P(t)).reshape(t.size, p.nx, p.nx))
-
-
-def _ppr_lbar(problem):
-    return ppr_lbar(**problem.physical.params)
 
 
 def build_figures(comp, eigen, ucc=None, workers=None):
@@ -289,13 +328,31 @@ def build_figures(comp, eigen, ucc=None, workers=None):
     return [Figure(key, title, caption, source, png) for (key, title, caption, source, _), png in zip(specs, pngs)]
 
 
-def figure_specs(comp, eigen, ucc=None):
+def figure_specs(comp, eigen=None, ucc=None):
     """The figures of a comparison, undrawn: ``(key, title, caption, source, draw)`` in report
     order, where ``draw(render)`` makes the matplotlib figure and returns ``render(figure)``
-    (:func:`build_figures` renders PNGs; ``Comparison.plot`` returns the figure itself)."""
+    (:func:`build_figures` renders PNGs; ``Comparison.plot`` returns the figure itself).
+
+    Parameters
+    ----------
+    comp : Comparison or FigureData
+        A live comparison (read through :meth:`FigureData.of
+        <ocp_chained.report.figure_data.FigureData.of>`, which computes its ``plot.*``
+        arrays) or the figure data of a saved one; the figures read only the data.
+    eigen : tuple, optional
+        ``(t, eigenvalues of P(t))`` of a live comparison (:func:`riccati_eigenvalues`;
+        required with one, unused with a :class:`FigureData`).
+    ucc : GramianReport, optional
+        The controllability report of a live comparison: adds the ``"ucc"`` figure.
+    """
+    if not isinstance(comp, FigureData):
+        if eigen is None:
+            raise TypeError("eigen: required with a live comparison (riccati_eigenvalues(comp))")
+        comp = FigureData.of(comp, eigen, ucc)
+    eigen, ucc = comp.eigen, comp.ucc
     p = comp.problem
     colors = _colors(list(comp.laws))
-    chained = p.model.kind == "chained" and p.is_tracking
+    chained = p.model_kind == "chained" and p.is_tracking
     source_err = "[NearOpt] Fig. 1a/1c, 2a" if chained else ""
     figs = [
         ("errors", "Tracking errors against time",
@@ -314,17 +371,17 @@ def figure_specs(comp, eigen, ucc=None):
          "Where each law's cost is incurred; the vertical distance to the grey curve at the "
          "end is the gap to the optimum.", "", lambda r: cost_figure(comp, colors, render=r)),
     ]
-    if p.physical is not None and p.physical.kind == "car_like":
+    if p.physical_kind == "car_like" and comp.path is not None:
         figs.append(("path", "Path in the plane",
                      "The car's guide point (x_c, y_c) = (x1, x2) under each law, the optimum "
                      "and the reference (black).", "[NearOpt] Fig. 1f",
                      lambda r: car_path_figure(comp, colors, render=r)))
-    if any(r.law.observer is not None for r in comp.laws.values()):
+    if any(r.observer_error is not None for r in comp.laws.values()):
         figs.append(("observer", "Observer error",
                      "Norm of the estimation error of the LTV observer (58)-(60).",
                      "[NearOpt] Fig. 2d", lambda r: observer_figure(comp, colors, render=r)))
-    if p.physical is not None and p.physical.kind == "ppr":
-        name = "backstepping" if "backstepping" in comp.laws else next(iter(comp.laws))
+    if comp.ppr is not None:
+        name = comp.ppr.law
         figs += [
             ("ppr_motion", "Motion of the third joint and link",
              "Snapshots every 0.25 s of joint 3 (circle) and link 3 (to its centre of "

@@ -207,12 +207,16 @@ def summary_section(comp, gap_times):
 
 
 def figures_section(figures):
+    """The figures as ``<figure>`` elements with data URIs: the SVG of a figure rendered with
+    ``--figure-format svg``, else the PNG (also for PDF figures: browsers do not show PDF images)."""
     items = []
     for k, fig in enumerate(figures, 1):
-        data = base64.b64encode(fig.png).decode("ascii")
+        svg = getattr(fig, "vector_format", None) == "svg"
+        data = base64.b64encode(fig.vector if svg else bytes(fig.png)).decode("ascii")
+        mime = "image/svg+xml" if svg else "image/png"
         source = f' <span class="source">Reproduces {html.escape(fig.source)}.</span>' if fig.source else ""
         items.append(f'<figure id="fig-{fig.key}"><img alt="{html.escape(fig.title)}" '
-                     f'src="data:image/png;base64,{data}"><figcaption><b>Figure {k}. '
+                     f'src="data:{mime};base64,{data}"><figcaption><b>Figure {k}. '
                      f"{html.escape(fig.title)}.</b> {html.escape(fig.caption)}{source}</figcaption></figure>")
     return '<section id="figures"><h2>Figures</h2>' + "".join(items) + "</section>"
 

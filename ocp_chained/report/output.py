@@ -3,12 +3,42 @@ from __future__ import annotations
 
 from ..compare import write_comparison
 from ..io import ResultFolder
+from .figures import FIGURE_FORMATS
 
-__all__ = ["write_report"]
+__all__ = ["write_figures", "write_report"]
 
 
-def write_report(comp, out_dir, figures, page):
-    """Write ``comparison.json``/``.npz``, every figure as a PNG and ``report.html``.
+def write_figures(folder, figures, figure_format="png"):
+    """Stage every figure as ``figureNN_KEY.EXT`` in ``folder`` (a :class:`ResultFolder`).
+
+    Parameters
+    ----------
+    folder : ResultFolder
+    figures : list of Figure
+    figure_format : {"png", "svg", "pdf"}
+        The files' format; ``"svg"`` and ``"pdf"`` need figures rendered inside
+        :func:`~ocp_chained.report.figures.figure_format` of that format.
+
+    Raises
+    ------
+    ValueError
+        ``"figure_format: ..."`` for another format, or a figure not rendered in it.
+    """
+    if figure_format not in FIGURE_FORMATS:
+        raise ValueError(f"figure_format: expected one of {list(FIGURE_FORMATS)}, got {figure_format!r}")
+    for k, fig in enumerate(figures, 1):
+        if figure_format == "png":
+            data = bytes(fig.png)
+        elif fig.vector_format == figure_format:
+            data = fig.vector
+        else:
+            raise ValueError(f"figure_format: figure {fig.key!r} was not rendered as {figure_format} "
+                             "(draw it inside figure_format())")
+        folder.write_bytes(f"figure{k:02d}_{fig.key}.{figure_format}", data)
+
+
+def write_report(comp, out_dir, figures, page, ucc=None, figure_format="png"):
+    """Write ``comparison.json``/``.npz``/``.tex``, every figure and ``report.html``.
 
     Parameters
     ----------
@@ -20,6 +50,10 @@ def write_report(comp, out_dir, figures, page):
     figures : list of Figure
     page : str
         The HTML text.
+    ucc : GramianReport, optional
+        The controllability report, saved in ``comparison.npz`` for the ``"ucc"`` figure.
+    figure_format : {"png", "svg", "pdf"}, default "png"
+        The format of the figure files (:func:`write_figures`).
 
     Returns
     -------
@@ -27,7 +61,6 @@ def write_report(comp, out_dir, figures, page):
         The path of ``report.html``.
     """
     with ResultFolder.use(out_dir) as folder:
-        write_comparison(comp, folder)
-        for k, fig in enumerate(figures, 1):
-            folder.write_bytes(f"figure{k:02d}_{fig.key}.png", fig.png)
+        write_comparison(comp, folder, ucc=ucc)
+        write_figures(folder, figures, figure_format)
         return folder.write_text("report.html", page)

@@ -16,6 +16,7 @@ import numpy as np
 from ..analysis import running_cost_history
 from ..compare_sampled import worst_tracking_error
 from .figures import OPT_STYLE, Figure, _colors, _finish, _png, _subplots
+from .figures import figure_format as figure_format_of
 from .html import CSS, _fmt, _matrix, _table, figures_section, notes_section
 from .output import write_report
 
@@ -262,8 +263,11 @@ def _page(comp, figures, timestamp):
             + body + "\n" + notes_section(figures, body) + "\n</body></html>\n")
 
 
-def sampled_report(comp, out_dir, progress=None, timestamp=None):
-    """Write ``report.html``, the PNGs and ``comparison.json``/``.npz`` of a sampled comparison.
+def sampled_report(comp, out_dir, progress=None, timestamp=None, figure_format="png"):
+    """Write ``report.html``, the figures and ``comparison.json``/``.npz`` of a sampled comparison.
+
+    ``figure_format`` (``"png"``, ``"svg"``, ``"pdf"``): the format of the figure files, as for
+    :func:`ocp_chained.report.report`.
 
     Returns
     -------
@@ -272,8 +276,9 @@ def sampled_report(comp, out_dir, progress=None, timestamp=None):
     """
     say = progress or (lambda msg: None)
     say("figures")
-    figures = sampled_figures(comp)
+    with figure_format_of(figure_format):
+        figures = sampled_figures(comp)
     stamp = timestamp or _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     say("writing files")
-    return write_report(comp, out_dir, figures, _page(comp, figures, stamp))
+    return write_report(comp, out_dir, figures, _page(comp, figures, stamp), figure_format=figure_format)
 

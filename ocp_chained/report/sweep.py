@@ -32,16 +32,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import ResultFolder
+from ..io import ResultFolder, check_manifest
 from ..references import cited, format_reference
 from ..sweep.spec import lookup
-from ..sweep.store import PARTS, part_files
-from .figures import Figure
+from ..sweep.store import PARTS, damaged_part, part_files
+from .figures import FIGURE_FORMATS, Figure
+from .figures import figure_format as figure_format_of
 from .html import CSS, _fmt, _table, figures_section
+from .output import write_figures
 from .sweep_figures import (MAX_DRAWN, MAX_PAIRS, WITHIN, heat_map_figure, histogram_figure, line_figure,
                             optimum_figure, pairs_figure, scatter_figure)
 
-__all__ = ["SweepData", "read_sweep", "reproduce_command", "sweep_report"]
+__all__ = ["SweepData", "read_sweep", "reproduce_command", "sweep_figure_specs", "sweep_report"]
 
 LAW_FIELDS = ("status", "status_time", "cost", "gap", "final_error", "peak_input")
 """The per-law columns the page reads (``NAME.FIELD``); ``status`` is a text column."""
@@ -298,10 +300,22 @@ def read_sweep(sweep_dir):
         info = json.loads((sweep_dir / "sweep.json").read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise ValueError(f"{str(sweep_dir)!r} is not a sweep folder (sweep.json: {exc})") from None
+    if not isinstance(info, dict) or info.get("kind") != "ocp-chained sweep" or not isinstance(info.get("over"), list):
+        raise ValueError(f"{str(sweep_dir)!r} is not a sweep folder (sweep.json is not a sweep's)")
     path = sweep_dir / "sweep.npz"
     parts = [path]
+    if info.get("complete"):  # never a page of damaged data: the files must match the manifest
+        try:
+            check_manifest(sweep_dir)
+        except ValueError as exc:
+            raise ValueError(f"{str(sweep_dir)!r} holds a damaged sweep: {exc}") from None
     if not (info.get("complete") and path.is_file()):  # rows so far: the finished chunks (or a CSV)
         parts = part_files(sweep_dir / PARTS)
+        for part in parts:
+            why = damaged_part(part, ["point"])
+            if why is not None:
+                raise ValueError(f"{str(part)!r} is damaged ({why}): run the sweep again with --resume, "
+                                 "which computes that chunk again, then write its page")
         path = parts[0] if parts else sweep_dir / "sweep.csv"
         if not path.is_file():
             raise ValueError(f"{str(sweep_dir)!r} holds no table yet: the sweep is not finished "
@@ -581,52 +595,62 @@ def notes_section(data, body):
 
 # -- figures and files -------------------------------------------------------------------------
 def sweep_figures(data):
-    """The figures of the page, in order (see the module docstring)."""
+    """The figures of the page, in order (see the module docstring), rendered."""
+    return [Figure(key, title, caption, source, draw(None)) for key, title, caption, source, draw
+            in sweep_figure_specs(data)]
+
+
+def sweep_figure_specs(data):
+    """The figures of the page, undrawn: ``(key, title, caption, source, draw)`` in page order,
+    where ``draw(render)`` makes the matplotlib figure and returns ``render(figure)`` (``None``:
+    its PNG; :meth:`Sweep.plot <ocp_chained.sweep.Sweep.plot>` returns the figure itself)."""
     measure, what = data.measure, ("gap" if data.optimum else "cost")
     figs = []
     if len(data.axes) == 1:
         key = data.axes[0].label
-        figs.append(Figure("sweep_line", f"{data.measure_title} against {key}",
-                           f"The {what} of each law at each value of {key} (points with status ok); "
-                           "points with another status are marked at the bottom by status."
-                           + (" Dashed: gap = 5 %." if data.optimum else ""), "", line_figure(data, measure)))
+        figs.append(("sweep_line", f"{data.measure_title} against {key}",
+                     f"The {what} of each law at each value of {key} (points with status ok); "
+                     "points with another status are marked at the bottom by status."
+                     + (" Dashed: gap = 5 %." if data.optimum else ""), "",
+                     lambda r: line_figure(data, measure, r)))
         if data.optimum:
-            figs.append(Figure("sweep_optimum", f"Optimal cost J* against {key}",
-                               "J* of each point; circled: points whose optimum is not certified.", "",
-                               optimum_figure(data)))
+            figs.append(("sweep_optimum", f"Optimal cost J* against {key}",
+                         "J* of each point; circled: points whose optimum is not certified.", "",
+                         lambda r: optimum_figure(data, r)))
     elif len(data.axes) == 2:
         grid = data.is_grid
         a, b = data.axes[0].label, data.axes[1].label
         for law in data.laws:
             if grid:
                 caption = (f"Heat map of the {what} of {law} over ({a}, {b}); hatched cells have no value, "
-                           "markers give their status."
-                           + (" The white contour gap = 5 % outlines where the law is within 5 % of the "
+                     "markers give their status."
+                     + (" The white contour gap = 5 % outlines where the law is within 5 % of the "
                               "optimum." if data.optimum else ""))
-                png = heat_map_figure(data, law, measure)
+                draw = functools.partial(heat_map_figure, data, law, measure)
             else:
                 caption = (f"The {what} of {law} at each point of the scattered grid over ({a}, {b}); "
-                           "points with another status than ok are marked by status."
-                           + (" Ringed: gap ≤ 5 %." if data.optimum else ""))
-                png = scatter_figure(data, law, measure)
-            figs.append(Figure(f"sweep_map_{_file_stem(law)}", f"{law}: {data.measure_title.lower()} over "
-                               f"({a}, {b})", caption, "", png))
+                     "points with another status than ok are marked by status."
+                     + (" Ringed: gap ≤ 5 %." if data.optimum else ""))
+                draw = functools.partial(scatter_figure, data, law, measure)
+            figs.append((f"sweep_map_{_file_stem(law)}", f"{law}: {data.measure_title.lower()} over "
+                         f"({a}, {b})", caption, "", draw))
     else:
         shown = min(math.comb(len(data.axes), 2), MAX_PAIRS)
         for law in data.laws:
-            figs.append(Figure(f"sweep_pairs_{_file_stem(law)}", f"{law}: {data.measure_title.lower()} "
-                               f"over pairs of the {len(data.axes)} keys",
-                               f"Every point projected onto each pair of swept keys ({shown} pair"
-                               f"{'s' if shown > 1 else ''}"
-                               + (f", the first {MAX_PAIRS} of {math.comb(len(data.axes), 2)}"
+            figs.append((f"sweep_pairs_{_file_stem(law)}", f"{law}: {data.measure_title.lower()} "
+                         f"over pairs of the {len(data.axes)} keys",
+                         f"Every point projected onto each pair of swept keys ({shown} pair"
+                         f"{'s' if shown > 1 else ''}"
+                         + (f", the first {MAX_PAIRS} of {math.comb(len(data.axes), 2)}"
                                   if shown < math.comb(len(data.axes), 2) else "")
-                               + f"), coloured by the {what} of {law}; the largest value is drawn on top, "
-                               "so each spot shows the worst over the other keys. Points with another "
-                               "status than ok are marked by status.", "", pairs_figure(data, law, measure)))
-    figs.append(Figure("sweep_histogram", f"Distribution of the {what}",
-                       f"Histogram of the {what} of each law over its ok points (log bins when all are "
-                       "positive)" + ("; dashed: gap = 5 %." if data.optimum else "."), "",
-                       histogram_figure(data, measure)))
+                         + f"), coloured by the {what} of {law}; the largest value is drawn on top, "
+                         "so each spot shows the worst over the other keys. Points with another "
+                         "status than ok are marked by status.", "",
+                         functools.partial(pairs_figure, data, law, measure)))
+    figs.append(("sweep_histogram", f"Distribution of the {what}",
+                 f"Histogram of the {what} of each law over its ok points (log bins when all are "
+                 "positive)" + ("; dashed: gap = 5 %." if data.optimum else "."), "",
+                 lambda r: histogram_figure(data, measure, r)))
     return figs
 
 
@@ -646,7 +670,7 @@ def render(data, figures):
             + body + "\n" + notes_section(data, body) + "\n</body></html>\n")
 
 
-def sweep_report(sweep_dir, out_dir=None, progress=None):
+def sweep_report(sweep_dir, out_dir=None, progress=None, figure_format="png"):
     """Write the page of a sweep folder.
 
     Parameters
@@ -659,6 +683,9 @@ def sweep_report(sweep_dir, out_dir=None, progress=None):
         the sweep folder itself: a result folder holds one run's files only.
     progress : callable, optional
         Called with a one-line message per stage.
+    figure_format : {"png", "svg", "pdf"}, default "png"
+        The format of the figure files, as for :func:`ocp_chained.report.report` (``"svg"``:
+        embedded in the page; ``"pdf"``: beside it, the page embedding the PNGs).
 
     Returns
     -------
@@ -670,6 +697,8 @@ def sweep_report(sweep_dir, out_dir=None, progress=None):
     ValueError
         When ``sweep_dir`` is not a sweep folder, holds no rows, or ``out_dir`` is it.
     """
+    if figure_format not in FIGURE_FORMATS:
+        raise ValueError(f"--figure-format: expected one of {', '.join(FIGURE_FORMATS)}, got {figure_format!r}")
     say = progress or (lambda msg: None)
     sweep_dir = Path(sweep_dir)
     out_dir = sweep_dir / "report" if out_dir is None else out_dir
@@ -679,10 +708,10 @@ def sweep_report(sweep_dir, out_dir=None, progress=None):
     say("reading the sweep")
     data = read_sweep(sweep_dir)
     say(f"figures of {data.n} points")
-    figures = sweep_figures(data)
+    with figure_format_of(figure_format):
+        figures = sweep_figures(data)
     say("writing files")
     page = render(data, figures)
     with ResultFolder.use(out_dir, PAGE_BYTES) as folder:
-        for k, fig in enumerate(figures, 1):
-            folder.write_bytes(f"figure{k:02d}_{fig.key}.png", fig.png)
+        write_figures(folder, figures, figure_format)
         return folder.write_text("sweep.html", page)

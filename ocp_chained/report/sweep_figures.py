@@ -1,7 +1,8 @@
 """Figures of the sweep page (matplotlib, deterministic PNG, no pyplot state).
 
 Each function draws one figure from a :class:`~ocp_chained.report.sweep.SweepData` and
-returns its PNG (rendered as the comparison report renders its figures: Agg canvas, no
+returns ``render(figure)``, by default its PNG (rendered
+as the comparison report renders its figures: Agg canvas, no
 software or date metadata, so the same sweep files give byte-identical PNGs). Only points
 whose law status is ``ok`` carry a colour or a value; every other status is drawn as its
 own marker (:data:`STATUS_MARKERS`). At most :data:`MAX_DRAWN` points or grid cells are
@@ -126,7 +127,7 @@ def _axis_scale(ax, which, axis):
         _log_scale(ax, which)
 
 
-def line_figure(data, measure):
+def line_figure(data, measure, render=None):
     """One swept key: the measure of every law against the key (non-ok points on the axis)."""
     axis = data.axes[0]
     x = axis.coordinate(data)
@@ -154,10 +155,10 @@ def line_figure(data, measure):
     ax.legend(handles=ax.get_legend_handles_labels()[0] + handles, fontsize=8, ncol=3)
     ax.set_title(f"{data.measure_title} against {axis.label}")
     fig.tight_layout()
-    return _png(fig)
+    return (render or _png)(fig)
 
 
-def optimum_figure(data):
+def optimum_figure(data, render=None):
     """One swept key: J* against the key, points whose optimum is not certified marked."""
     axis = data.axes[0]
     x = axis.coordinate(data)
@@ -182,7 +183,7 @@ def optimum_figure(data):
     ax.legend(fontsize=8)
     ax.set_title(f"Optimal cost J* against {axis.label}")
     fig.tight_layout()
-    return _png(fig)
+    return (render or _png)(fig)
 
 
 def _edges(centres, log):
@@ -196,7 +197,7 @@ def _edges(centres, log):
     return np.exp(e) if log else e
 
 
-def heat_map_figure(data, law, measure):
+def heat_map_figure(data, law, measure, render=None):
     """Two swept keys on a product grid: the measure of ``law`` over the grid.
 
     Cells without a value (status not ``ok``) are hatched and marked by status; with the
@@ -247,10 +248,10 @@ def heat_map_figure(data, law, measure):
     ax.set_title(f"{law}: {data.measure_title.lower()}" + _none_within(data, finite)
                  + (f" (one value in {stride} per axis)" if stride > 1 else ""))
     fig.tight_layout()
-    return _png(fig)
+    return (render or _png)(fig)
 
 
-def scatter_figure(data, law, measure):
+def scatter_figure(data, law, measure, render=None):
     """Two swept keys on scattered points (zip or random grids): points coloured by the
     measure of ``law``; with the optimum, points within 5 % get a black ring."""
     ax0, ax1 = data.axes
@@ -276,14 +277,14 @@ def scatter_figure(data, law, measure):
     ax.grid(alpha=0.3)
     ax.set_title(f"{law}: {data.measure_title.lower()} at each point" + _none_within(data, y[ok]))
     fig.tight_layout()
-    return _png(fig)
+    return (render or _png)(fig)
 
 
 MAX_PAIRS = 6
 """The most key pairs a projection figure shows (the first keys' pairs, in key order)."""
 
 
-def pairs_figure(data, law, measure):
+def pairs_figure(data, law, measure, render=None):
     """Three swept keys or more: one panel per pair of keys, every point projected onto the
     pair and coloured by the measure of ``law``, the largest drawn last (on top), so that a
     cell shows the worst value over the other keys; points of another status are marked."""
@@ -315,10 +316,10 @@ def pairs_figure(data, law, measure):
     if handles:
         fig.legend(handles=handles, fontsize=8, loc="lower center", ncol=len(handles), frameon=False)
     fig.suptitle(f"{law}: {data.measure_title.lower()}, worst over the other keys" + _none_within(data, y[ok]))
-    return _png(fig)
+    return (render or _png)(fig)
 
 
-def histogram_figure(data, measure):
+def histogram_figure(data, measure, render=None):
     """One panel per law: the histogram of the measure over its ``ok`` points (every point)."""
     names = list(data.laws)
     cols = 2 if len(names) > 1 else 1
@@ -347,4 +348,4 @@ def histogram_figure(data, measure):
         ax.set_visible(False)
     fig.suptitle(f"Distribution of the {data.measure_title.lower()} over the sweep")
     fig.tight_layout()
-    return _png(fig)
+    return (render or _png)(fig)

@@ -18,6 +18,7 @@ import platform
 import tempfile
 import time
 import uuid
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -145,7 +146,8 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
     Raises
     ------
     TypeError
-        An unknown keyword argument (named, with the accepted ones).
+        An unknown keyword argument (named, with the accepted ones), or an argument of the
+        wrong type (named).
     ValueError
         Before any work, naming the field: an unknown or invalid key, a SPEC that does not
         parse, an empty or too large grid, a point whose problem is invalid (key and
@@ -155,18 +157,33 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
         raise TypeError(f"sweep() got unknown keyword argument(s) {', '.join(sorted(unknown))}; it takes "
                         "laws, optimum, executor, workers, combine, out, resume, keep_trajectories, "
                         "progress, solver, checks, scheduler, chunk_size")
+    from ..arguments import as_bool, as_choice, as_int, as_names, as_path, as_str
     from ..laws import applicable_laws, check_problem_laws, law_factory
     from ..presets import load_preset
-    from ..problem import Problem, load_problem
+    from ..problem import as_problem
     from ..workers import start as start_workers_server
-    from .executors import make_executor
+    from .executors import check_scheduler_address, make_executor
     from .progress import Progress, check_mode
 
-    if not scheduler:  # the local pool's and a LocalCluster's workers fork from it: it imports meanwhile
+    laws = as_names(laws, "laws")
+    for flag, value in (("optimum", optimum), ("resume", resume), ("keep_trajectories", keep_trajectories),
+                        ("checks", checks)):
+        as_bool(value, flag)
+    if executor is not None:
+        as_choice(executor, "executor", ("local", "dask"))
+    if workers is not None:
+        as_int(workers, "workers", lo=1)
+    if chunk_size is not None:
+        chunk_size = as_int(chunk_size, "--chunk-size", lo=1)
+    as_path(out, "out", optional=True)
+    check_mode(progress)
+    as_str(scheduler, "scheduler", optional=True, what="a Dask scheduler address")
+    if scheduler:
+        check_scheduler_address(scheduler)
+    else:  # the local pool's and a LocalCluster's workers fork from it: it imports meanwhile
         start_workers_server()
 
-    if not isinstance(problem, Problem):
-        problem = load_problem(problem)
+    problem = as_problem(problem, loadable=True)
     sampled = problem.sampled_data
     if sampled and optimum:
         from ..compare_sampled import segment_problem
@@ -183,8 +200,6 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
     grid = make_grid(over, combine)
     n = grid.size
     size = chunk_size_for(n, optimum) if chunk_size is None else chunk_size
-    if not isinstance(size, int) or isinstance(size, bool) or size < 1:
-        raise ValueError(f"--chunk-size: expected a whole number >= 1, got {chunk_size!r}")
     columns = (["point"] + grid.columns
                + ([f"optimal.{f}" for f in OPTIMAL_FIELDS] if optimum else [])
                + [f"{name}.{f}" for name in names for f in law_fields(sampled)]
@@ -200,10 +215,14 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
             "run_id": uuid.uuid4().hex, "started": datetime.datetime.now(datetime.timezone.utc).isoformat(),
             "elapsed_s": 0.0, "executor": None, "workers": None, "chunk_size": size,
             "law_points": LAW_POINTS, "keep_trajectories": bool(keep_trajectories)}
-    check_mode(progress)  # (before any file is written)
     out = Path(tempfile.mkdtemp(prefix="ocp-sweep-")) if out is None else Path(out)
     start = time.perf_counter()
-    folder = SweepFolder(out, meta, resume, expected_bytes=n * len(columns) * 40)
+    folder = SweepFolder(out, meta, resume, expected_bytes=_expected_bytes(n, len(columns), problem, names,
+                                                                          optimum, keep_trajectories))
+    if folder.recomputed:
+        warnings.warn(f"--resume: {len(folder.recomputed)} damaged chunk file(s) removed "
+                      f"({', '.join(folder.recomputed[:3])}{', ...' if len(folder.recomputed) > 3 else ''}): "
+                      "those chunks are computed again")
     if folder.finished:
         folder.close()
         return Sweep(out, folder.meta, computed=0, elapsed=time.perf_counter() - start)
@@ -212,6 +231,7 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
         x0s = np.full((n, problem.nx), np.nan)
         groups = {}  # each distinct problem built once for both passes
         _validate(problem, grid, x0s, groups, first_of_each_problem=True)  # the quick errors first
+        _validate_laws(problem, grid, groups, names, explicit=laws is not None)
         run = make_executor(executor, workers, scheduler)
         _validate(problem, grid, x0s, groups)
         meta.update(executor=run.name, workers=run.workers)
@@ -242,6 +262,24 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
         if run is not None:
             run.close()
     return Sweep(out, meta, computed=computed, elapsed=time.perf_counter() - start)
+
+
+def _expected_bytes(n, n_columns, problem, laws, optimum, keep_trajectories):
+    """About the size of a sweep's files: 40 bytes a cell (CSV text, NPZ, the parts), and with
+    ``keep_trajectories`` each point's t, x, u (8 bytes a number, the parts and the final NPZ:
+    twice) of the optimum (its mesh: N (degree + 1) + 1 times) and of every law
+    (:data:`LAW_POINTS` times)."""
+    size = n * n_columns * 40
+    if keep_trajectories:
+        from ..presets import resolve_settings
+
+        width = 1 + problem.nx + problem.nu
+        settings = resolve_settings(problem)
+        times = (len(laws) * LAW_POINTS
+                 + ((settings.N if problem.grid is None else problem.grid.size - 1) * (settings.degree + 1) + 1
+                    if optimum else 0))
+        size += 2 * 8 * n * times * width
+    return size
 
 
 def _problem_file(problem):
@@ -309,6 +347,49 @@ def _validate(problem, grid, x0s, groups, first_of_each_problem=False):
             values = grid.values(i)
             culprit = [(a, v) for a, v in values if exc.field.startswith(parse_key(a.key)[0])] or values
             named = ", ".join(f"{a.key}={json.dumps(v)}" for a, v in culprit)
+            raise ValueError(f"--over {named} (point {i}): {exc}") from None
+
+
+def _validate_laws(problem, grid, groups, names, explicit):
+    """Check the laws at each distinct problem of the grid before any work: the ``[laws.NAME]``
+    tables (unknown keys, kinds, non-finite values), that every law named explicitly applies,
+    and, where the problem gives a law parameters (its file or a swept ``laws.*`` key), that
+    the law builds with them (the factories check the ranges).
+
+    Raises
+    ------
+    ValueError
+        ``"--over KEY=VALUE (point i): ..."`` for a swept law key, ``"--laws: ..."`` for a
+        law that does not apply, ``"laws.NAME.KEY: ..."`` for the problem's own table.
+    """
+    from ..laws import applicable_laws, check_problem_laws, make_problem_law
+
+    seen = set()
+    for i in range(grid.size):
+        structural, _ = point_overrides(grid, i, problem.source_data)
+        key = json.dumps(structural, sort_keys=True)
+        if key in seen:
+            continue
+        seen.add(key)
+        group = groups.get(key)
+        if group is None:  # (its problem needs the point's initial state: the workers report it)
+            continue
+        swept = [(a, v) for a, v in grid.values(i) if a.key.startswith("laws.")]
+        try:
+            check_problem_laws(group)
+            if explicit:
+                here = set(applicable_laws(group))
+                missing = [n for n in names if n not in here]
+                if missing:
+                    raise ValueError(f"--laws: {missing[0]!r} does not apply to problem {group.name!r}; "
+                                     f"the laws that apply: {sorted(here)}")
+            for name in names:
+                if name in group.law_params and (swept or i == 0):
+                    make_problem_law(name, group)
+        except ValueError as exc:
+            if not swept:
+                raise
+            named = ", ".join(f"{a.key}={json.dumps(v)}" for a, v in swept)
             raise ValueError(f"--over {named} (point {i}): {exc}") from None
 
 
@@ -392,6 +473,47 @@ class Sweep:
                          "again on a new pool (each row once)")
         lines.append("  wrote " + ", ".join(str(self.path / f) for f in (SWEEP_CSV, SWEEP_NPZ, SWEEP_JSON)))
         return lines
+
+    def to_frame(self):
+        """The table as a pandas DataFrame (``pip install "ocp_chained[pandas]"``): one row per
+        grid point, the columns of ``sweep.csv``, ``attrs["units"]`` and ``attrs["descriptions"]``
+        (:func:`ocp_chained.notebook.sweep_frame`).
+
+        Raises
+        ------
+        ImportError
+            Without pandas, naming the extra.
+        ValueError
+            When the sweep has not finished (no table yet).
+        """
+        from ..notebook import sweep_frame
+        return sweep_frame(self)
+
+    def _repr_html_(self):
+        from ..notebook import sweep_html
+        return sweep_html(self)
+
+    def plot(self, key):
+        """One figure of the sweep's page (``ocp-chained report SWEEP_DIR``) as a
+        ``matplotlib.figure.Figure`` (no pyplot state), drawn from the folder's files only.
+
+        Parameters
+        ----------
+        key : str
+            A figure of the page: ``"sweep_line"``, ``"sweep_optimum"`` (one swept key),
+            ``"sweep_map_LAW"`` (two), ``"sweep_pairs_LAW"`` (three or more),
+            ``"sweep_histogram"``.
+
+        Raises
+        ------
+        ValueError
+            ``"key: ..."`` for a key that is not a figure of this sweep (listing those that are).
+        """
+        from ..report.sweep import read_sweep, sweep_figure_specs
+        specs = {spec[0]: spec[4] for spec in sweep_figure_specs(read_sweep(self.path))}
+        if key not in specs:
+            raise ValueError(f"key: {key!r} is not a figure of this sweep; expected one of {list(specs)}")
+        return specs[key](lambda fig: fig)
 
 
 def _counts(statuses):

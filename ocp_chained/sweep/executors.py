@@ -28,7 +28,8 @@ import os
 
 from ..workers import context
 
-__all__ = ["LocalExecutor", "DaskExecutor", "make_executor", "CONNECT_TIMEOUT", "MAX_RESTARTS"]
+__all__ = ["LocalExecutor", "DaskExecutor", "make_executor", "check_scheduler_address", "capped_workers",
+           "CONNECT_TIMEOUT", "MAX_RESTARTS", "MAX_WORKERS_PER_CORE"]
 
 CONNECT_TIMEOUT = 5.0
 """Seconds to wait for a Dask scheduler before giving up (exit 2)."""
@@ -122,11 +123,7 @@ class DaskExecutor:
         from distributed import Client, LocalCluster
         self.cluster = None
         if address:
-            try:
-                self.client = Client(address, timeout=f"{timeout}s")
-            except (OSError, TimeoutError) as exc:
-                raise ValueError(f"--scheduler {address}: cannot connect within {timeout:g} s "
-                                 f"({' '.join(str(exc).split())[:160]})") from None
+            self.client = _connect(Client, address, timeout)
             self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
         else:
             import dask
@@ -165,6 +162,63 @@ class DaskExecutor:
             self.cluster.close()
 
 
+def check_scheduler_address(address):
+    """``address`` if it has the form ``tcp://HOST:PORT`` or ``tls://HOST:PORT`` (the
+    protocols of a Dask cluster reached over a network), else ``ValueError`` naming
+    ``--scheduler``."""
+    import re
+
+    m = re.fullmatch(r"(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):([0-9]{1,5})", str(address))
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise ValueError(f"--scheduler {address}: expected a Dask scheduler address tcp://HOST:PORT "
+                         "(or tls://HOST:PORT), e.g. tcp://10.0.0.5:8786")
+    return address
+
+
+def _connect(client_class, address, timeout):
+    """A Client of the scheduler at ``address``, within ``timeout`` seconds from start to
+    handshake (a server that accepts and stays silent, or that speaks another protocol, is
+    refused in that time: the connection is made in a thread that is left behind)."""
+    import threading
+
+    box = {}
+
+    def connect():
+        try:
+            box["client"] = client_class(address, timeout=f"{timeout}s")
+        except BaseException as exc:  # noqa: BLE001 - a non-Dask peer can make it raise anything (MemoryError)
+            box["error"] = exc
+
+    thread = threading.Thread(target=connect, name="ocp-chained-dask-connect", daemon=True)
+    thread.start()
+    thread.join(timeout + 2.0)
+    if thread.is_alive():
+        raise ValueError(f"--scheduler {address}: no Dask scheduler answered within {timeout + 2:g} s "
+                         "(the server accepted the connection and said nothing a scheduler says)")
+    if "error" in box:
+        exc = box["error"]
+        text = " ".join(str(exc).split())[:160] or type(exc).__name__
+        kind = "cannot connect" if isinstance(exc, (OSError, TimeoutError)) else "not a Dask scheduler"
+        raise ValueError(f"--scheduler {address}: {kind} ({text})") from None
+    return box["client"]
+
+
+MAX_WORKERS_PER_CORE = 4
+"""``--workers`` above this many per core is lowered to it, with a warning."""
+
+
+def capped_workers(workers):
+    """``workers``, at most :data:`MAX_WORKERS_PER_CORE` times the cores (a warning says so)."""
+    import warnings
+
+    cores = os.cpu_count() or 1
+    if workers is not None and workers > MAX_WORKERS_PER_CORE * cores:
+        warnings.warn(f"--workers {workers}: more than {MAX_WORKERS_PER_CORE} per core on {cores} core(s); "
+                      f"using {MAX_WORKERS_PER_CORE * cores}")
+        return MAX_WORKERS_PER_CORE * cores
+    return workers
+
+
 def make_executor(executor=None, workers=None, scheduler=None):
     """The executor: ``"local"`` (default) or ``"dask"``; a ``scheduler`` address implies Dask.
 
@@ -176,6 +230,10 @@ def make_executor(executor=None, workers=None, scheduler=None):
     executor = executor or ("dask" if scheduler else "local")
     if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
         raise ValueError(f"--workers: expected a whole number >= 1, got {workers!r}")
+    if scheduler:
+        check_scheduler_address(scheduler)
+    else:
+        workers = capped_workers(workers)
     if executor == "local":
         if scheduler:
             raise ValueError("--scheduler: only with --executor dask")

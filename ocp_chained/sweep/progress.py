@@ -15,7 +15,7 @@ LINE_SECONDS = 2.0
 
 def check_mode(mode):
     """``mode`` if it is a progress mode of :class:`Progress`, else ``ValueError`` naming it."""
-    if mode not in (None, False, "auto", "bar", "lines") and not callable(mode):
+    if not (mode is None or mode is False or callable(mode) or (isinstance(mode, str) and mode in ("auto", "bar", "lines"))):
         raise ValueError(f"progress: expected None, 'auto', 'bar', 'lines' or a callable, got {mode!r}")
     return mode
 

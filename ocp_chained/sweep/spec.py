@@ -100,7 +100,8 @@ def parse_spec(key, spec):
     -------
     list
         Floats (a component or scalar key) or lists of floats (a whole-vector key, from a
-        JSON list of lists); never empty.
+        JSON list of lists); the integers of a JSON list stay integers (integer keys such as
+        ``mesh.N`` or ``model.params.n`` can be swept); never empty.
 
     Raises
     ------
@@ -128,6 +129,8 @@ def parse_spec(key, spec):
 def _value(v, where):
     if isinstance(v, (list, tuple)):
         return [_value(c, where) for c in v]
+    if isinstance(v, (int, np.integer)) and not isinstance(v, bool):  # an integer stays one (mesh.N, model.params.n)
+        return int(v)
     try:
         return constant(v, where)
     except ValueError as exc:
@@ -159,7 +162,12 @@ def _call(key, spec, where):
         if name in ("linspace", "logspace"):
             a, b = constant(args[0], where), constant(args[1], where)
             n = _count(args[2], where)
-            return [float(v) for v in getattr(np, name)(a, b, n)]
+            with np.errstate(over="ignore", invalid="ignore"):
+                values = getattr(np, name)(a, b, n)
+            if not np.all(np.isfinite(values)):
+                raise ValueError(f"{name}({args[0]}, {args[1]}, {n}) overflows: its values must be finite "
+                                 "(10^a and 10^b at most about 1.8e308 for logspace)")
+            return [float(v) for v in values]
         missing = [k for k in keywords if k not in kwargs]
         if missing:
             raise ValueError(f"{name}() needs {', '.join(k + '=' for k in missing)} "
@@ -268,14 +276,19 @@ def make_grid(over, combine="product"):
 
     Raises
     ------
+    TypeError
+        ``over`` not a dict.
     ValueError
         Naming the key and SPEC: unknown combine, no keys, too many keys or points, a SPEC
         that does not parse or is empty, ragged vectors, unequal lengths for ``zip``, a key
         given twice.
     """
-    if combine not in ("product", "zip"):
+    if not isinstance(combine, str) or combine not in ("product", "zip"):  # (an array is never compared)
         raise ValueError(f"combine: expected 'product' or 'zip', got {combine!r}")
-    if not isinstance(over, dict) or not over:
+    if not isinstance(over, dict):
+        raise TypeError(f"over: expected a dict of key -> values or SPEC (e.g. {{'boundary.x0[0]': "
+                        f"'linspace(-3,-1,5)'}}), got {type(over).__name__}")
+    if not over:
         raise ValueError("--over: give at least one KEY=SPEC (e.g. --over boundary.x0[0]=linspace(-3,-1,5))")
     if len(over) > MAX_KEYS:
         raise ValueError(f"--over: {len(over)} keys; a sweep may sweep at most {MAX_KEYS}")

@@ -25,14 +25,15 @@ import io
 import json
 import math
 import shutil
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from ..io import ResultFolder, atomic_write_json, atomic_write_npz, python_values
+from ..io import ResultFolder, atomic_write_json, atomic_write_npz, check_manifest, python_values
 
 __all__ = ["SweepFolder", "IDENTITY", "SWEEP_JSON", "SWEEP_CSV", "SWEEP_NPZ", "PARTS", "part_path",
-           "part_files"]
+           "part_files", "damaged_part"]
 
 SWEEP_JSON, SWEEP_CSV, SWEEP_NPZ = "sweep.json", "sweep.csv", "sweep.npz"
 PARTS = ".sweep-parts"
@@ -90,9 +91,16 @@ class SweepFolder:
                 if differ:
                     raise ValueError(f"--resume: {str(self.path)!r} holds another sweep: it differs in "
                                      + ", ".join(differ) + " (choose another --out to run this one)")
-            self.finished = bool(old and old.get("complete") and (self.path / "manifest.json").exists())
+            self.finished = bool(old and old.get("complete"))
             if self.finished:
+                try:  # a finished sweep's files must match its manifest (its parts are gone)
+                    check_manifest(self.path)
+                except ValueError as exc:
+                    raise ValueError(f"--resume: {str(self.path)!r} holds a damaged sweep ({exc}); its "
+                                     "chunks were removed when it finished, so run it again into another "
+                                     "--out") from None
                 self.meta = old
+            self.recomputed = _remove_damaged_parts(self.parts, list(meta.get("columns", ()))) if old else []
         except BaseException:
             self._folder.abandon()
             raise
@@ -151,6 +159,34 @@ class SweepFolder:
     def close(self):
         """Release the folder (after a failure or a finished sweep: nothing is committed)."""
         self._folder.abandon()
+
+
+def damaged_part(path, columns=()):
+    """Why the chunk file ``path`` is unusable (a text), or None when it loads with every
+    column in ``columns`` of one length."""
+    try:
+        with np.load(path, allow_pickle=False) as part:
+            names = set(part.files)
+            missing = [c for c in columns if c not in names]
+            if missing:
+                return f"it lacks the column {missing[0]!r}"
+            lengths = {part[c].shape[0] for c in columns}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        return f"it does not load ({type(exc).__name__})"
+    if len(lengths) > 1:
+        return "its columns have different lengths"
+    return None
+
+
+def _remove_damaged_parts(parts, columns):
+    """Remove the chunk files that do not load (they are the journal: those chunks run again);
+    returns their names."""
+    removed = []
+    for path in part_files(parts):
+        if damaged_part(path, columns) is not None:
+            path.unlink()
+            removed.append(path.name)
+    return removed
 
 
 def _read_json(path):
