@@ -35,7 +35,7 @@ HOSTILE = ["output_file={victim}", "option_file_name={victim}", "hsllib={victim}
 
 @pytest.mark.parametrize("option", HOSTILE)
 def test_no_run_touches_a_file_outside_out(option, tmp_path, capsys, monkeypatch):
-    """show, solve, compare, report and export with an Ipopt option that names a file: each is
+    """show, solve, compare, report, export and sweep with an Ipopt option that names a file: each is
     refused (exit 2, naming the option) and the sandbox's tree, the victim file included, is
     unchanged; nothing appears in the working folder either."""
     sandbox = tmp_path / "sandbox"
@@ -56,7 +56,9 @@ def test_no_run_touches_a_file_outside_out(option, tmp_path, capsys, monkeypatch
             ["report", "car_tracking", "--quiet", "--laws", "sfso", "--set", f'ipopt.{key}="{value}"',
              "--out", str(tmp_path / "o3")],
             ["export", "car_tracking", "--law", "sfso", "--set", f'ipopt.{key}="{value}"',
-             "--out", str(tmp_path / "o4")]]
+             "--out", str(tmp_path / "o4")],
+            ["sweep", "car_tracking", "--over", "boundary.x0[0]=[-3,-2]", "--laws", "sfso", "--quiet",
+             "--workers", "1", "--set", f'ipopt.{key}="{value}"', "--out", str(tmp_path / "o5")]]
     if key == "file_print_level":  # a number: it belongs to output_file, refused alike
         runs = [[a.replace('"12"', "12") for a in r] for r in runs]
     for argv in runs:

@@ -40,13 +40,17 @@ A point that fails either test is not called optimal: :meth:`Collocation.solve
 The derivatives are those Ipopt used (the collocation's assembled ones, or the solver's
 ``nlp_grad_f``, ``nlp_jac_g``, ``nlp_hess_l``). A check costs about 10 ms at ``car_tracking``
 N = 400 (a tenth of its solve; measured against the previous main: plain solve 0.092 ->
-0.104 s), the symbolic factorisation kept per pattern (:data:`_FACTORS`).
+0.104 s), the symbolic factorisation kept per pattern (:data:`_FACTORS`). SciPy's sparse
+matrices and QDLDL are imported with the module (0.12 s, once a process: with the solver,
+not at a first optimum).
 """
 from __future__ import annotations
 
 import collections
 
 import numpy as np
+import qdldl
+import scipy.sparse as sp
 
 from ..fastcall import FastFunction
 
@@ -123,8 +127,6 @@ class OptimalityConditions:
             bounds and inequalities), ``verdict`` (``"pass"`` or ``"fail"``) and ``reason``
             (empty on a pass).
         """
-        import scipy.sparse as sp
-
         lbx, ubx, lbg, ubg = (np.asarray(bounds[k], dtype=float) for k in ("lbx", "ubx", "lbg", "ubg"))
         n, m = w.size, lam_g.size
         _, grad = self._grad_f(w, p)
@@ -188,8 +190,6 @@ def _structure(Jsp, Hsp):
     """Index arrays of ``J`` (CSC from its nonzeros) and of the full symmetric ``H`` from its
     upper triangle's nonzeros (a fixed CSC pattern and, for each entry, the triangle's nonzero
     it takes); made once per pair of patterns (:data:`_STRUCTURES`)."""
-    import scipy.sparse as sp
-
     J_row, J_colind = np.array(Jsp.row(), dtype=np.int32), np.array(Jsp.colind(), dtype=np.int32)
     H_row, H_colind = np.array(Hsp.row(), dtype=np.int32), np.array(Hsp.colind(), dtype=np.int32)
     key = (Jsp.shape, Hsp.shape, J_row.tobytes(), J_colind.tobytes(), H_row.tobytes(), H_colind.tobytes())
@@ -223,8 +223,6 @@ _KEPT_FACTORS = 4
 def _factorised(K):
     """The ``D`` of ``L D L'`` of the symmetric matrix whose upper triangle ``K`` is (CSC,
     sorted), or None on a zero pivot."""
-    import qdldl
-
     key = (K.shape[0], K.nnz, K.indptr.tobytes(), K.indices.tobytes())
     solver = _FACTORS.pop(key, None)
     try:
