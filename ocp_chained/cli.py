@@ -233,15 +233,18 @@ def _print_comparison(comp):
     width = max(len(n) for n in [*comp.laws, *comp.not_applicable, "law"])
     print(f"  {'law':{width}s}  {'cost J':>12s}  {'gap':>10s}  {'∫|E|² dt':>11s}  {'max |E|²':>11s}  "
           f"{'|x(tf)|':>10s}  status")
+    meaningful = comp.residue_note is None
     for name, res in comp.laws.items():
         m = res.metrics
         status, when, reason = run_status(res.trajectory)
         if status != "ok":
             status += (f" at t = {when:.6g}" if when is not None else "") + f" ({reason})"
-        print(f"  {name:{width}s}  {m.cost:12.6g}  {100 * m.gap:+9.3f}%  {m.residue_l2:11.4g}  "
-              f"{m.residue_max:11.4g}  {m.final_error:10.3g}  {status}")
+        l2, peak = (f"{m.residue_l2:11.4g}", f"{m.residue_max:11.4g}") if meaningful else ("n/a".rjust(11),) * 2
+        print(f"  {name:{width}s}  {m.cost:12.6g}  {100 * m.gap:+9.3f}%  {l2}  {peak}  {m.final_error:10.3g}  {status}")
     for name, reason in comp.not_applicable.items():
         print(f"  {name:{width}s}  not applicable: {reason}")
+    if not meaningful:
+        print(f"  residue n/a: {comp.residue_note}")
 
 
 def cmd_compare(args):

@@ -26,7 +26,7 @@ from .problem import as_problem
 from .riccati import problem_riccati
 from .simulate import Simulator, Trajectory
 
-__all__ = ["Comparison", "LawResult", "compare", "figure_arrays", "riccati_eigenvalues", "run_status",
+__all__ = ["Comparison", "LawResult", "compare", "figure_arrays", "residue_note", "riccati_eigenvalues", "run_status",
            "undefined_law", "uncertainty_warnings", "write_comparison"]
 
 
@@ -409,7 +409,7 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
     results = {name: LawResult(law, traj, E, law_metrics(traj, E, optimal.cost, problem.state_target(traj.t), law))
                for name, (law, traj, E) in runs.items()}
     return Comparison(problem, optimal, results, riccati, times, guess_law,
-                      uncertainty_warnings(problem), _residue_note(problem), not_applicable)
+                      uncertainty_warnings(problem), residue_note(problem), not_applicable)
 
 
 def undefined_law(problem, law, samples=9):
@@ -462,8 +462,10 @@ def uncertainty_warnings(problem):
     return [f"the law's guarantee does not cover {what}: " + "; ".join(msgs)]
 
 
-def _residue_note(problem):
-    """Why the residue is meaningless here, or ``None`` (see :func:`linearisation_controllable`)."""
+def residue_note(problem):
+    """Why the optimality residue is meaningless on ``problem``, or ``None`` where it is
+    meaningful (see :func:`~ocp_chained.analysis.linearisation_controllable`): the CLI table
+    and a sweep's residue columns are then empty, and the page shows n/a."""
     ok, ratio = linearisation_controllable(problem)
     if ok:
         return None

@@ -100,3 +100,19 @@ def test_every_subcommand_help_ends_with_an_example(capsys):
         out = " ".join(capsys.readouterr().out.split())
         assert name in cli.EXAMPLES and out.endswith(f"example: {cli.EXAMPLES[name]}")
         assert cli.EXAMPLES[name].startswith(f"ocp-chained {name} ")
+
+
+def test_the_table_shows_no_residue_where_it_means_nothing(tmp_path, capsys):
+    """unicycle_direct's nominal linearisation is not controllable: the residue columns say n/a
+    and one line says why (they showed 1e11 before); car_tracking's keep their numbers."""
+    assert cli.main(["compare", "unicycle_direct", "--laws", "scaling_unicycle", "--quiet", "--no-checks",
+                     "--out", str(tmp_path / "u")]) == 0
+    out = capsys.readouterr().out
+    row = next(line for line in out.splitlines() if line.strip().startswith("scaling_unicycle"))
+    assert row.split()[3:5] == ["n/a", "n/a"]
+    assert "residue n/a: the nominal linearisation is not controllable" in out
+    assert cli.main(["compare", "car_tracking", "--laws", "sfso", "--quiet", "--no-checks",
+                     "--out", str(tmp_path / "c")]) == 0
+    out = capsys.readouterr().out
+    row = next(line for line in out.splitlines() if line.strip().startswith("sfso"))
+    assert "n/a" not in row and float(row.split()[3]) > 0 and "residue n/a" not in out

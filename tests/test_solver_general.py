@@ -7,6 +7,7 @@ certificate's numbers. Every optimum is checked against a closed form derived he
 """
 import json
 import math
+import re
 import subprocess
 import sys
 
@@ -44,6 +45,15 @@ def cycloid_time(xf=2.0, yf=1.0, g=9.81):
     phi = brentq(lambda f: (f - math.sin(f)) / (1 - math.cos(f)) - xf / yf, 0.1, 2 * math.pi - 0.1)
     a = yf / (1 - math.cos(phi))
     return phi * math.sqrt(a / g)
+
+
+def test_the_hypersensitive_file_states_its_formulas_value():
+    """problems/hypersensitive.toml quotes J* with the digits its own formula gives."""
+    from ocp_chained.resources import builtin_path
+
+    text = builtin_path("problems", "hypersensitive").read_text()
+    stated = re.search(r"J\* = ([0-9.]+?)\.\.\.", text).group(1)
+    assert len(stated) >= 12 and abs(float(stated) - hypersensitive_limit()) < 10.0 ** -(len(stated) - 2)
 
 
 def test_closed_forms_are_what_the_literature_says():

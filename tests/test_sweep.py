@@ -154,9 +154,13 @@ def test_parameter_sweep_of_hybrid_laws_equals_compare(tmp_path):
         comp = oc.compare(oc.load_problem("unicycle_switching", {"model.params.p1": float(p1)}), checks=False)
         assert a["optimal.cost"][i] == pytest.approx(comp.optimal.cost, rel=1e-9, abs=0)
         assert list(comp.laws) == result.meta["laws"]
+        assert comp.residue_note is not None  # (the linearisation is not controllable here)
         for name, res in comp.laws.items():
-            for field in ("cost", "gap", "residue_l2", "final_error", "peak_input"):
+            for field in ("cost", "gap", "final_error", "peak_input"):
                 assert a[f"{name}.{field}"][i] == pytest.approx(getattr(res.metrics, field), rel=1e-9, abs=0)
+            # the residue means nothing here: its columns are empty (NaN), as the page shows n/a
+            assert np.isnan(a[f"{name}.residue_l2"][i]) and np.isnan(a[f"{name}.residue_max"][i])
+    assert "empty where it is not meaningful" in result.meta["columns"]["scaling_switching.residue_l2"]
 
 
 def test_a_parameter_sweep_starts_each_optimum_from_the_neighbouring_value():

@@ -50,8 +50,9 @@ _DESCRIPTIONS = {
     "status_time": "time of divergence or singularity (empty otherwise), problem time units",
     "cost": "the law's cost J (problem units)",
     "gap": "J / J* - 1 (empty without the optimum)",
-    "residue_l2": "integral of |E(t)|^2 dt, the generic optimality residue",
-    "residue_max": "max_t |E(t)|^2",
+    "residue_l2": "integral of |E(t)|^2 dt, the generic optimality residue (empty where it is not meaningful: "
+                  "the nominal linearisation is not controllable, ocp_chained.compare.residue_note)",
+    "residue_max": "max_t |E(t)|^2 (empty where the residue is not meaningful)",
     "final_error": "|x(tf) - target|",
     "rate": "fitted exponential convergence rate of |x| on the second half, 1/time",
     "peak_input": "max_t |u(t)|, the Euclidean norm of the input vector",

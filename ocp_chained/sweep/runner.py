@@ -173,6 +173,13 @@ class _Group:
         return self._riccati
 
     @functools.cached_property
+    def residue_meaningful(self):
+        """Whether the optimality residue means anything on the group problem
+        (:func:`~ocp_chained.compare.residue_note`): else its columns are left empty."""
+        from ..compare import residue_note
+        return residue_note(self.problem) is None
+
+    @functools.cached_property
     def optimum_problem(self):
         """The problem the optimum solves: the group problem, or for a sampled-data problem
         its segment ``[t0, simulation.optimum_until]`` (as ``compare`` solves it)."""
@@ -409,9 +416,10 @@ def _law_row(row, name, group, problem, cost, task):
     status, when, _ = run_status(traj)
     row.update({f"{name}.status": status, f"{name}.status_time": np.nan if when is None else when,
                 f"{name}.cost": m.cost, f"{name}.gap": np.nan if m.gap is None else m.gap,
-                f"{name}.residue_l2": m.residue_l2, f"{name}.residue_max": m.residue_max,
                 f"{name}.final_error": m.final_error, f"{name}.rate": m.rate,
                 f"{name}.peak_input": m.peak_input})
+    if group.residue_meaningful:  # (else empty: the residue means nothing on this problem)
+        row.update({f"{name}.residue_l2": m.residue_l2, f"{name}.residue_max": m.residue_max})
     return traj
 
 
