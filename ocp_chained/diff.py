@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .io import check_manifest
+
 __all__ = ["LawDelta", "RunDiff", "diff_runs", "read_run"]
 
 
@@ -170,6 +172,10 @@ def read_run(path, which="RUN"):
             raise ValueError(f"{which}: {path / 'sweep.json'} cannot be read ({exc})") from None
         if not run.meta.get("complete") or not (path / "sweep.npz").is_file():
             raise ValueError(f"{which}: the sweep in {str(path)!r} has not finished (complete it with --resume)")
+        try:  # never a diff of damaged data
+            check_manifest(path)
+        except ValueError as exc:
+            raise ValueError(f"{which}: {str(path)!r} holds a damaged sweep ({exc})") from None
         return "sweep", run
     raise ValueError(f"{which}: {str(path)!r} holds neither a comparison.json nor a sweep.json")
 

@@ -20,12 +20,13 @@ import html
 import json
 import math
 import types
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .io import _plain
+from .io import MANIFEST, _plain, check_manifest
 
 __all__ = ["SavedComparison", "comparison_frame", "comparison_html", "comparison_latex", "jsonable",
            "latex_escape", "solution_frame", "solution_html", "sweep_frame", "sweep_html"]
@@ -456,11 +457,18 @@ class SavedComparison:
         Raises
         ------
         ValueError
-            Naming the file when it is missing, not JSON, or not a comparison.
+            Naming the file when it is missing, not JSON, or not a comparison, or when the
+            folder's manifest (where it has one: a folder that ``compare`` or ``report``
+            wrote) does not match its files.
         """
         path = Path(path)
         if path.is_dir():
             path = path / "comparison.json"
+        if (path.parent / MANIFEST).is_file():  # never read damaged data
+            try:
+                check_manifest(path.parent)
+            except ValueError as exc:
+                raise ValueError(f"{path.parent}: a damaged result folder ({exc})") from None
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
         except OSError as exc:
@@ -473,8 +481,11 @@ class SavedComparison:
         npz = path.with_suffix(".npz")
         arrays = {}
         if npz.is_file():
-            with np.load(npz) as f:
-                arrays = {k: f[k] for k in f.files}
+            try:
+                with np.load(npz, allow_pickle=False) as f:
+                    arrays = {k: f[k] for k in f.files}
+            except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+                raise ValueError(f"{npz}: not a readable comparison.npz ({type(exc).__name__})") from None
         return cls(path, data, _frozen(arrays))
 
     @property

@@ -185,12 +185,15 @@ def test_saved_ppr_comparison_plots_its_mechanical_figures(tmp_path):
 
 
 def test_saved_comparison_without_figure_data(comp, tmp_path):
-    write_comparison(comp, tmp_path)
-    with np.load(tmp_path / "comparison.npz") as f:  # as written before the figures' data was saved
+    write_comparison(comp, tmp_path / "new")
+    older = tmp_path / "old"  # the files as written before the figures' data was saved (no manifest
+    older.mkdir()            # here: one that does not match its files is refused as damaged)
+    with np.load(tmp_path / "new" / "comparison.npz") as f:
         old = {k: f[k] for k in f.files if not k.startswith("plot.")}
-    np.savez(tmp_path / "comparison.npz", **old)
+    np.savez(older / "comparison.npz", **old)
+    shutil.copy(tmp_path / "new" / "comparison.json", older / "comparison.json")
     with pytest.raises(ValueError, match="no figure data"):
-        oc.Comparison.from_json(tmp_path).plot("errors")
+        oc.Comparison.from_json(older).plot("errors")
 
 
 # -- SVG and PDF figures ----------------------------------------------------------------------------

@@ -509,3 +509,24 @@ def test_a_model_factorys_own_message_is_kept():
             oc.load_problem("car_tracking", {"model.kind": "toy_refusing_model", "model.params": {}})
     finally:
         registry._REGISTRY.pop("toy_refusing_model", None)
+
+
+@pytest.mark.parametrize("damage", ["truncate npz", "edit json"])
+def test_a_damaged_comparison_folder_is_refused_by_from_json_and_diff(damage, tmp_path, capsys):
+    """A comparison folder whose files do not match its manifest: Comparison.from_json and diff
+    refuse it in one line (a truncated NPZ gave a BadZipFile traceback)."""
+    small = ["--set", "mesh.N=40", "--set", "horizon.tf=5", "--laws", "sfso", "--quiet", "--no-checks"]
+    a, b = tmp_path / "a", tmp_path / "b"
+    for folder in (a, b):
+        assert cli.main(["compare", "car_tracking", *small, "--out", str(folder)]) == 0
+    capsys.readouterr()
+    target = b / ("comparison.npz" if damage == "truncate npz" else "comparison.json")
+    data = target.read_bytes()
+    target.write_bytes(data[: len(data) // 2] if damage == "truncate npz" else data.replace(b'"sfso"', b'"SFSO"', 1))
+    with pytest.raises(ValueError, match="damaged result folder"):
+        oc.Comparison.from_json(b)
+    assert oc.Comparison.from_json(a).problem == "car_tracking"
+    code = cli.main(["diff", str(a), str(b), "--out", str(tmp_path / "d")])
+    err = capsys.readouterr().err
+    assert code == 2 and "RUN_B" in err and "damaged" in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "d" / "diff.html").exists()
