@@ -386,20 +386,23 @@ def physical_path(problem, t, x, xd, u=None):
         Problem inputs (feedback parts ``v``); then the physical inputs are returned.
     """
     p = problem
+    fn = p.memo(("physical_path", u is not None), lambda: _physical_function(p, u is not None))
+    xd = np.zeros((len(t), p.nx)) if not p.is_tracking else np.asarray(xd)
+    uu = np.zeros((len(t), 0)) if u is None else np.asarray(u)
+    return np.array(fn.map(len(t))(np.asarray(t).reshape(1, -1), np.asarray(x).T, xd.T, uu.T)).T
+
+
+def _physical_function(p, inputs):
+    """``(t, x, x_d, v) -> q`` (or the physical inputs with ``inputs``) of :func:`physical_path`,
+    made once per problem (:meth:`Problem.memo <ocp_chained.problem.Problem.memo>`)."""
     tr = p.physical.transform
     xs = ca.SX.sym("x", p.nx)
     xds = ca.SX.sym("xd", p.nx)
     xc = p.model.error_inverse(p.error)(xs, xds) if p.is_tracking else xs
     ts = ca.SX.sym("t")
     q = tr.state_inv(xc)
-    if u is None:
-        out = q
-        us = ca.SX.sym("u", 0)
-    else:
-        us = ca.SX.sym("u", p.nu)
-        ud = p.reference.ud_sx(ts) if p.is_tracking else 0
-        out = tr.input_inv(q, ud + us)
-    fn = ca.Function("phys", [ts, xs, xds, us], [out]).map(len(t))
-    xd = np.zeros((len(t), p.nx)) if not p.is_tracking else np.asarray(xd)
-    uu = np.zeros((len(t), 0)) if u is None else np.asarray(u)
-    return np.array(fn(np.asarray(t).reshape(1, -1), np.asarray(x).T, xd.T, uu.T)).T
+    if not inputs:
+        return ca.Function("phys", [ts, xs, xds, ca.SX.sym("u", 0)], [q])
+    us = ca.SX.sym("u", p.nu)
+    ud = p.reference.ud_sx(ts) if p.is_tracking else 0
+    return ca.Function("phys", [ts, xs, xds, us], [tr.input_inv(q, ud + us)])

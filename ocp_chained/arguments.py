@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["describe", "as_int", "as_number", "as_bool", "as_choice", "as_str", "as_path", "as_names",
-           "as_callable", "as_mapping", "as_floats"]
+           "as_callable", "as_floats"]
 
 
 def describe(value):
@@ -316,35 +316,6 @@ def as_callable(value, name, optional=True):
         return None
     if not callable(value):
         raise TypeError(f"{name}: expected a callable, got {describe(value)}")
-    return value
-
-
-def as_mapping(value, name, optional=False, what="a dict"):
-    """A mapping (a dict), or ``None`` when ``optional``.
-
-    Parameters
-    ----------
-    value : object
-    name : str
-        The argument's name, which starts the message.
-    optional : bool, default False
-        Accept ``None`` (returned as is).
-    what : str
-        What the message says is expected.
-
-    Returns
-    -------
-    Mapping or None
-
-    Raises
-    ------
-    TypeError
-        Not a mapping.
-    """
-    if value is None and optional:
-        return None
-    if not isinstance(value, Mapping):
-        raise TypeError(f"{name}: expected {what}, got {describe(value)}")
     return value
 
 

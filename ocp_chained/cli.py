@@ -190,24 +190,23 @@ def _law_list(text):
 
 
 def _comparison_problem(args):
-    """The problem of compare/report with ``--law-set`` applied, its [laws] tables checked."""
+    """The problem of compare/report/export with ``--law-set`` applied, its [laws] tables
+    checked, and every ``--law-set`` law one that runs (else it would be dropped unseen)."""
     sets = parse_sets(args.set)
-    for key, value in parse_sets(args.law_set, "--law-set", "backstepping.k1=3").items():
+    law_sets = parse_sets(args.law_set, "--law-set", "backstepping.k1=3")
+    for key, value in law_sets.items():
         if key.count(".") != 1:
             raise UsageError(f"--law-set {key}: expected LAW.PARAMETER=VALUE, e.g. backstepping.k1=3")
         sets[f"laws.{key}"] = value
     problem = load_problem(args.problem, sets)
     check_problem_laws(problem)
-    # a --law-set of a law that does not run would be dropped unseen: refused, naming it
-    runs = ([args.law] if getattr(args, "law", None) else _law_list(getattr(args, "laws", None))
-            or applicable_laws(problem))
-    for key in parse_sets(args.law_set, "--law-set"):
-        law = key.partition(".")[0]
-        if law not in runs:
-            why = (f"this run exports {args.law!r}" if getattr(args, "law", None) else
-                   f"the laws compared are {runs}" if getattr(args, "laws", None) else
-                   f"it does not apply to problem {problem.name!r} (the laws that do: {runs})")
-            raise UsageError(f"--law-set {key}: law {law!r} does not run here: {why}")
+    exported, listed = getattr(args, "law", None), _law_list(getattr(args, "laws", None))
+    runs = [exported] if exported else listed or applicable_laws(problem)
+    why = (f"this run exports {exported!r}" if exported else f"the laws compared are {runs}" if listed else
+           f"it does not apply to problem {problem.name!r} (the laws that do: {runs})")
+    for key in law_sets:
+        if key.partition(".")[0] not in runs:
+            raise UsageError(f"--law-set {key}: law {key.partition('.')[0]!r} does not run here: {why}")
     return problem
 
 

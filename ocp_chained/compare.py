@@ -196,7 +196,7 @@ class Comparison:
         return specs[key](lambda fig: fig)
 
 
-def write_comparison(comp, out_dir, ucc=None):
+def write_comparison(comp, out_dir, ucc=None, arrays=None):
     """Write ``comparison.json``, ``comparison.npz`` and ``comparison.tex`` into ``out_dir``.
 
     ``comparison.npz`` holds the trajectories (:meth:`Comparison.arrays`) and, for a
@@ -212,6 +212,10 @@ def write_comparison(comp, out_dir, ucc=None):
         :class:`~ocp_chained.io.ResultFolder` the caller commits.
     ucc : GramianReport, optional
         The controllability report, if computed (the report's): saved for the ``"ucc"`` figure.
+    arrays : dict, optional
+        The NPZ's arrays if already made (a report's figures read them:
+        :attr:`FigureData.arrays <ocp_chained.report.figure_data.FigureData.arrays>`); else
+        made here.
 
     Returns
     -------
@@ -220,9 +224,10 @@ def write_comparison(comp, out_dir, ucc=None):
     """
     from .notebook import comparison_latex, jsonable
     summary = comp.summary()
-    arrays = comp.arrays()
-    if not comp.problem.sampled_data:
-        arrays.update(figure_arrays(comp, ucc))
+    if arrays is None:
+        arrays = comp.arrays()
+        if not comp.problem.sampled_data:
+            arrays.update(figure_arrays(comp, ucc))
     with ResultFolder.use(out_dir) as folder:
         return (folder.write_json("comparison.json", summary),
                 folder.write_npz("comparison.npz", **arrays),
@@ -306,7 +311,7 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
         Law names (``ocp-chained list``); default: every registered law that applies.
     n_points : int
         Points of the closed-loop output grid on ``[t0, tf]``.
-    solver : str
+    solver : str, path-like or SolverSettings
         Solver preset of the optimum.
     riccati : object, optional
         A Riccati solution (``P(t)``, ``Pdot(t)``) to reuse; solved when omitted.
@@ -344,8 +349,8 @@ def compare(problem, laws=None, n_points=2001, solver="default", riccati=None, p
     for name in laws or ():
         law_factory(name)  # "--laws: unknown law ..."
     n_points = as_int(n_points, "n_points", lo=2)
-    if not isinstance(solver, SolverSettings):
-        load_preset(solver)  # "solver: ..." (the optimum loads it again, maybe in a worker)
+    if not isinstance(solver, SolverSettings):  # read and checked once, here: "solver: ..."
+        solver = load_preset(solver)
     if riccati is not None and not all(callable(getattr(riccati, a, None)) for a in ("P", "Pdot")):
         raise TypeError(f"riccati: expected a Riccati solution with P(t) and Pdot(t) (ocp_chained.solve_riccati), "
                         f"got {type(riccati).__name__}")

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .io import check_manifest
+from .notebook import SavedComparison, finite_median, status_counts
 
 __all__ = ["LawDelta", "RunDiff", "diff_runs", "read_run"]
 
@@ -159,7 +160,6 @@ def read_run(path, which="RUN"):
     if path.is_file() and path.name == "comparison.json":
         path = path.parent
     if (path / "comparison.json").is_file():
-        from .notebook import SavedComparison
         try:
             return "comparison", SavedComparison.read(path)
         except ValueError as exc:
@@ -235,27 +235,16 @@ def _comparison_rows(saved):
     return out
 
 
-def _median(values):
-    values = np.asarray(values, float)
-    values = values[np.isfinite(values)]
-    return float(np.median(values)) if values.size else None
-
-
-def _counts(statuses):
-    names, counts = np.unique(np.asarray(statuses, dtype=str), return_counts=True)
-    return ", ".join(f"{c} {s}" for s, c in zip(names, counts))
-
-
 def _sweep_rows(sweep):
     """``{name: (status counts, median cost, median gap)}`` of a finished sweep."""
     m = sweep.meta
     laws = list(m["laws"])
     a = sweep.arrays(["optimal.status", "optimal.cost"] + [f"{law}.{f}" for law in laws
                                                            for f in ("status", "cost", "gap")])
-    out = {"optimum": ((_counts(a["optimal.status"]), _median(a["optimal.cost"]), None) if m["optimum"]
+    out = {"optimum": ((status_counts(a["optimal.status"]), finite_median(a["optimal.cost"]), None) if m["optimum"]
                        else (None, None, None))}
     for law in laws:
         gap = a.get(f"{law}.gap")
-        out[law] = (_counts(a[f"{law}.status"]), _median(a[f"{law}.cost"]),
-                    _median(gap) if gap is not None else None)
+        out[law] = (status_counts(a[f"{law}.status"]), finite_median(a[f"{law}.cost"]),
+                    finite_median(gap) if gap is not None else None)
     return out

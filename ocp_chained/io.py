@@ -42,12 +42,14 @@ import json
 import math
 import os
 import shutil
+import stat
 import uuid
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["check_manifest", "read_input_text", "MAX_INPUT_BYTES", "atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_write_npz",
+__all__ = ["check_manifest", "read_input_text", "MAX_INPUT_BYTES", "atomic_write_bytes", "atomic_write_text",
+           "atomic_write_json", "atomic_write_npz",
            "ResultFolder", "verify_result", "solution_record", "write_solution", "SOLUTION_JSON",
            "SOLUTION_NPZ", "MANIFEST"]
 
@@ -62,38 +64,51 @@ MAX_INPUT_BYTES = 1 << 20
 """The largest input file (problem, preset, mesh grid) read."""
 
 
-def read_input_text(path, field, limit=MAX_INPUT_BYTES):
+def _value_error(field, message):
+    return ValueError(f"{field}: {message}")
+
+
+def read_input_text(path, field, limit=MAX_INPUT_BYTES, error=_value_error):
     """The UTF-8 text of the regular file ``path``, at most ``limit`` bytes.
 
     Only a regular file is read: a FIFO, a device (``/dev/zero``), a socket or a folder is
     refused without blocking (it is opened non-blocking and checked by ``fstat`` on the
     open descriptor, so it cannot be swapped between the check and the read).
 
+    Parameters
+    ----------
+    path : path-like
+    field : str
+        The field that named the file (starts the message).
+    limit : int
+        The most bytes read.
+    error : callable, optional
+        ``error(field, message)`` -> the exception raised (default a ``ValueError``
+        ``"{field}: {message}"``; e.g. ``ProblemError``).
+
     Raises
     ------
     ValueError
-        ``"{field}: ..."`` naming the file and why it cannot be read.
+        (or what ``error`` makes) naming the file and why it cannot be read.
     """
-    import stat
-
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except OSError as exc:
-        raise ValueError(f"{field}: cannot read {str(path)!r}: {exc.strerror or exc}") from None
+        raise error(field, f"cannot read {str(path)!r}: {exc.strerror or exc}") from None
     info = os.fstat(fd)
     if not stat.S_ISREG(info.st_mode):
         os.close(fd)
-        raise ValueError(f"{field}: {str(path)!r} is not a regular file")
+        raise error(field, f"{str(path)!r} is not a regular file")
     with os.fdopen(fd, "rb") as fh:
         if info.st_size > limit:
-            raise ValueError(f"{field}: {str(path)!r} has {info.st_size} bytes; at most {limit} are read")
+            raise error(field, f"{str(path)!r} has {info.st_size} bytes; at most {limit} are read")
         data = fh.read(limit + 1)
     if len(data) > limit:
-        raise ValueError(f"{field}: {str(path)!r} has more than {limit} bytes; at most {limit} are read")
+        raise error(field, f"{str(path)!r} has more than {limit} bytes; at most {limit} are read")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError:
-        raise ValueError(f"{field}: {str(path)!r} is not UTF-8 text") from None
+        raise error(field, f"{str(path)!r} is not a UTF-8 text file") from None
 
 
 def atomic_write_bytes(path, data):

@@ -62,23 +62,23 @@ FILE_OPTIONS = {
 """Options that name a file or a library, with the reason they are refused (any other name
 ending in ``_file``, ``_file_name`` or ``lib`` is refused likewise)."""
 
-PROBLEM_CHANGING = {
-    "nlp_lower_bound_inf": "it changes which lower bounds Ipopt enforces",
-    "nlp_upper_bound_inf": "it changes which upper bounds Ipopt enforces",
-    "mu_target": "a positive value solves a barrier problem, not the problem (only 0 is allowed)",
-    "fixed_variable_treatment": "'relax_bounds' relaxes fixed variables (only 'make_parameter', "
-                                "'make_parameter_nodual' and 'make_constraint' are allowed)",
-    "obj_scaling_factor": "a factor that is not positive makes Ipopt maximise (only positive values "
-                          "are allowed)",
-}
-"""Options that would change the problem Ipopt solves, with the reason; each is refused
-unless its value is one of :data:`_HARMLESS`'s."""
+def _never(value):
+    return False
 
-_HARMLESS = {
-    "mu_target": lambda v: isinstance(v, (int, float)) and v == 0,
-    "fixed_variable_treatment": lambda v: v in ("make_parameter", "make_parameter_nodual", "make_constraint"),
-    "obj_scaling_factor": lambda v: isinstance(v, (int, float)) and v > 0,
+
+PROBLEM_CHANGING = {
+    "nlp_lower_bound_inf": ("it changes which lower bounds Ipopt enforces", _never),
+    "nlp_upper_bound_inf": ("it changes which upper bounds Ipopt enforces", _never),
+    "mu_target": ("a positive value solves a barrier problem, not the problem (only 0 is allowed)",
+                  lambda v: isinstance(v, (int, float)) and v == 0),
+    "fixed_variable_treatment": ("'relax_bounds' relaxes fixed variables (only 'make_parameter', "
+                                 "'make_parameter_nodual' and 'make_constraint' are allowed)",
+                                 lambda v: v in ("make_parameter", "make_parameter_nodual", "make_constraint")),
+    "obj_scaling_factor": ("a factor that is not positive makes Ipopt maximise (only positive values are "
+                           "allowed)", lambda v: isinstance(v, (int, float)) and v > 0),
 }
+"""Options that would change the problem Ipopt solves: name -> (the reason, the test of the
+values that leave the problem as it is); any other value is refused."""
 
 MAX_INT = 2**31 - 1
 """The largest value of an Ipopt integer option (a C ``int``)."""
@@ -196,8 +196,8 @@ def check_ipopt_options(options, prefix="ipopt."):
             raise ValueError(f"{field}: expected a number or a string, got {value!r}")
         if isinstance(value, int) and abs(value) > MAX_INT:
             raise ValueError(f"{field}: {value} is out of range (an Ipopt integer option is at most {MAX_INT})")
-        if key in PROBLEM_CHANGING and not _HARMLESS.get(key, lambda v: False)(value):
-            raise ValueError(f"{field}: refused: {PROBLEM_CHANGING[key]}; got {value!r}")
+        if key in PROBLEM_CHANGING and not PROBLEM_CHANGING[key][1](value):
+            raise ValueError(f"{field}: refused: {PROBLEM_CHANGING[key][0]}; got {value!r}")
         reason = _try(key, value)
         if reason is not None and isinstance(value, int):  # an integer given for a real option
             if _try(key, float(value)) is None:

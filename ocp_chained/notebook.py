@@ -28,8 +28,9 @@ import numpy as np
 
 from .io import MANIFEST, _plain, check_manifest
 
-__all__ = ["SavedComparison", "comparison_frame", "comparison_html", "comparison_latex", "jsonable",
-           "latex_escape", "solution_frame", "solution_html", "sweep_frame", "sweep_html"]
+__all__ = ["SavedComparison", "comparison_frame", "comparison_html", "comparison_latex", "finite_median",
+           "jsonable", "latex_escape", "solution_frame", "solution_html", "status_counts", "sweep_frame",
+           "sweep_html"]
 
 
 def jsonable(obj):
@@ -308,22 +309,28 @@ def sweep_html(sweep):
     a = sweep.arrays(wanted)
     rows = []
     if m["optimum"]:
-        cost = a["optimal.cost"][np.isfinite(a["optimal.cost"])]
-        rows.append(["optimum", html.escape(_status_counts(a["optimal.status"])), "—", "—",
-                     _cell(float(np.median(cost)) if cost.size else None)])
+        rows.append(["optimum", html.escape(status_counts(a["optimal.status"])), "—", "—",
+                     _cell(finite_median(a["optimal.cost"]))])
     for law in m["laws"]:
         gap = a.get(f"{law}.gap", np.zeros(0))
-        gap = gap[np.isfinite(gap)]
-        cost = a[f"{law}.cost"][np.isfinite(a[f"{law}.cost"])]
-        rows.append([html.escape(law), html.escape(_status_counts(a[f"{law}.status"])),
-                     _cell(float(np.median(gap)) if gap.size else None), _cell(float(gap.max()) if gap.size else None),
-                     _cell(float(np.median(cost)) if cost.size else None)])
+        finite = gap[np.isfinite(gap)]
+        rows.append([html.escape(law), html.escape(status_counts(a[f"{law}.status"])),
+                     _cell(finite_median(gap)), _cell(float(finite.max()) if finite.size else None),
+                     _cell(finite_median(a[f"{law}.cost"]))])
     return head + _table(["", "statuses", "median gap", "largest gap", "median cost"], rows) + "</div>"
 
 
-def _status_counts(statuses):
+def status_counts(statuses):
+    """``"8 ok, 1 diverged"``: how many of ``statuses`` have each value (sorted by value)."""
     names, counts = np.unique(np.asarray(statuses, dtype=str), return_counts=True)
     return ", ".join(f"{c} {s}" for s, c in zip(names, counts))
+
+
+def finite_median(values):
+    """The median of the finite ``values`` (None where none is)."""
+    values = np.asarray(values, float)
+    values = values[np.isfinite(values)]
+    return float(np.median(values)) if values.size else None
 
 
 # -- LaTeX ------------------------------------------------------------------------------------

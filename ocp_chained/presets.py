@@ -248,10 +248,7 @@ def load_preset(name_or_path="default"):
                               f"{builtin_names('solvers')} (or give a path to a .toml file)")
     if not path.is_file():
         raise PresetError("solver", f"no such preset file {text!r}")
-    try:
-        text = read_input_text(path, "solver")
-    except ValueError as exc:
-        raise PresetError("solver", str(exc).partition(": ")[2]) from None
+    text = read_input_text(path, "solver", error=PresetError)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

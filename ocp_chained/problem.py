@@ -26,7 +26,7 @@ import numpy as np
 
 from . import expressions, signals, toml_writer
 from .arguments import describe
-from .io import python_values, read_input_text
+from .io import MAX_INPUT_BYTES, python_values, read_input_text
 from .ipopt_options import check_ipopt_options
 from .models import get_model, model_factory, model_kinds, register_plugin
 from .models.uncertain import validate_uncertainty
@@ -81,7 +81,7 @@ SCHEMES = ("radau", "legendre")
 # The description of every key of _SCHEMA (and of [output_reference], whose keys
 # signals.validate checks): table -> {key: (type, default, meaning)}, default None where the
 # key is required or absent means "not given". Only the documentation reads it
-# (ocp_chained.schema_docs renders the problem-file reference, and fails on a key of
+# (docs/_ext/ocp_docs.py renders the problem-file reference, and fails on a key of
 # _SCHEMA without a description); validation reads _SCHEMA alone.
 SCHEMA_DESCRIPTIONS = {
     "": {
@@ -254,10 +254,7 @@ def load_problem(name_or_path, overrides=None):
         data, default, source = copy.deepcopy(name_or_path), "problem", None
     else:
         path = _resolve(name_or_path)
-        try:
-            text = read_input_text(path, str(path), MAX_FILE_BYTES)
-        except ValueError as exc:
-            raise ProblemError(str(path), str(exc).partition(": ")[2]) from None
+        text = read_input_text(path, str(path), MAX_FILE_BYTES, error=ProblemError)
         try:
             if path.suffix == ".json":  # a resolved problem saved by `ocp-chained show`
                 data = json.loads(text)
@@ -269,8 +266,6 @@ def load_problem(name_or_path, overrides=None):
             raise ProblemError(str(path), f"not valid JSON: {exc}") from None
         except tomllib.TOMLDecodeError as exc:
             raise ProblemError(str(path), f"not valid TOML: {exc}") from None
-        except UnicodeDecodeError:
-            raise ProblemError(str(path), "not a UTF-8 text file") from None
         except RecursionError:
             raise ProblemError(str(path), f"nested more than {MAX_DEPTH} levels deep") from None
         _check_depth(data, str(path))
@@ -288,8 +283,8 @@ MAX_STEPS = 1e8
 """Most steps of a fixed-step (sampled-data) simulation."""
 MAX_TRACKING_HORIZON = 1e5
 """Longest horizon ``tf - t0`` of a tracking problem (its reference is integrated over it)."""
-MAX_FILE_BYTES = 1 << 20
-"""Largest problem file (1 MiB)."""
+MAX_FILE_BYTES = MAX_INPUT_BYTES
+"""Largest problem file (1 MiB: every input file's limit, :data:`ocp_chained.io.MAX_INPUT_BYTES`)."""
 MAX_DEPTH = 32
 """Deepest nesting of tables and lists in a problem (and in a ``--set`` value)."""
 
@@ -449,10 +444,7 @@ def _mesh_grid(grid, grid_file, source):
         path = Path(grid_file)
         if not path.is_absolute() and source is not None:
             path = Path(source).parent / path
-        try:
-            text = read_input_text(path, field)
-        except ValueError as exc:
-            raise ProblemError(field, str(exc).partition(": ")[2]) from None
+        text = read_input_text(path, field, error=ProblemError)
         try:  # numbers separated by white space or commas; nothing is evaluated
             grid = [float(v) for v in text.replace(",", " ").split()]
         except ValueError:

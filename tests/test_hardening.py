@@ -110,6 +110,8 @@ def test_a_loosened_ipopt_tolerance_never_gives_a_wrong_optimal(tol):
     assert exact.status == "optimal" and exact.optimality["verdict"] == "pass"
     if sol.status == "optimal":
         assert abs(sol.cost - exact.cost) <= 1e-6 * abs(exact.cost), (tol, sol.cost, exact.cost)
+    if tol <= 1e-8:  # (tight enough: the certificate holds, so the comparison above was made)
+        assert sol.status == "optimal", sol.status_reason
 
 
 def test_a_feasible_point_that_is_not_stationary_is_not_optimal():

@@ -75,8 +75,9 @@ class OptimalSolution:
         ``iterations``, ``status``), when the mesh was refined.
     optimality : dict or None
         The first- and second-order conditions checked at Ipopt's point
-        (:mod:`ocp_chained.optimal.second_order`: KKT error, inertia of the KKT matrix on
-        the active constraints, ``verdict``); None where they were not checked (not
+        (:mod:`ocp_chained.optimal.second_order`: the KKT error, the directions of negative
+        curvature and the flat ones of the Lagrangian's Hessian on the active constraints,
+        ``verdict``); None where they were not checked (not
         converged, or a Newton continuation, which checks the inertia itself).
     status_reason : str
         Why the status is not ``"optimal"`` (empty when it is, and for Ipopt's own statuses).

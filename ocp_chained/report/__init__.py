@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import datetime as _dt
 
-from ..analysis import gap_time, running_cost_history
+from ..analysis import gap_time
 from ..arguments import as_callable, as_choice, as_path, as_str
 from ..compare import Comparison
 from ..compare_sampled import SampledComparison
 from ..gramians import GramianReport, ucc_for_report
 from ..io import ResultFolder
+from .figure_data import FigureData
 from .figures import FIGURE_FORMATS, build_figures, riccati_eigenvalues
 from .figures import figure_format as figure_format_of
 from .html import render
@@ -78,18 +79,18 @@ def report(comparison, out_dir, progress=None, timestamp=None, ucc=None, figure_
         ucc = ucc_for_report(comp.problem)
     say("figures")
     eigen = riccati_eigenvalues(comp)
+    data = FigureData.of(comp, eigen, ucc)  # what the figures draw: also comparison.npz's arrays
     with figure_format_of(figure_format):  # (the forked workers inherit it)
-        figures = build_figures(comp, eigen, ucc)
+        figures = build_figures(data)
         grid = robustness_for_report(comp)  # hybrid laws on a problem with a two-parameter box
         if grid is not None:
             say("robustness over the uncertainty box")
         figures += switching_figures(comp, grid)
         figures += x4_figures(comp)  # X4 vehicles ([Watanabe 2009]): by the problem's model kind
-    opt = comp.optimal
-    j_opt = running_cost_history(comp.problem, opt.t, opt.x, opt.u)
-    gap_times = {name: gap_time(r.trajectory.t, r.trajectory.running_cost, opt.t, j_opt)
+    opt = data.optimal
+    gap_times = {name: gap_time(r.trajectory.t, r.trajectory.running_cost, opt.t, opt.running_cost)
                  for name, r in comp.laws.items()}
     stamp = timestamp or _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     say("writing files")
     page = render(comp, figures, gap_times, eigen, ucc, stamp, switching_section(comp, grid) + x4_section(comp))
-    return write_report(comp, out_dir, figures, page, ucc=ucc, figure_format=figure_format)
+    return write_report(comp, out_dir, figures, page, ucc=ucc, figure_format=figure_format, arrays=data.arrays)

@@ -50,6 +50,8 @@ class FigureData:
 
     Attributes
     ----------
+    arrays : dict
+        The arrays it was made from (``comparison.npz``'s: the trajectories and ``plot.*``).
     problem : SimpleNamespace
         ``nx``, ``nu``, ``state_names``, ``input_names``, ``is_tracking``, ``model_kind``,
         ``physical_kind``.
@@ -70,6 +72,7 @@ class FigureData:
     """
 
     def __init__(self, laws, arrays):
+        self.arrays = arrays
         a = {k[len(PREFIX):]: v for k, v in arrays.items() if k.startswith(PREFIX)}
         if "state_names" not in a or "optimal_t" not in arrays:
             raise ValueError("arrays: no figure data (comparison.npz has no plot.* arrays: it was written by "

@@ -20,6 +20,7 @@ import numpy as np
 from matplotlib.figure import Figure as _MplFigure
 from matplotlib.ticker import FuncFormatter, NullFormatter, NullLocator
 
+from ..arguments import as_choice
 from ..compare import riccati_eigenvalues  # noqa: F401 - the figures' eigenvalues, computed with the results
 from ..parallel import forked
 from .figure_data import FigureData
@@ -85,8 +86,7 @@ def figure_format(fmt="png"):
     ValueError
         ``"figure_format: ..."`` for another format.
     """
-    if fmt not in FIGURE_FORMATS:
-        raise ValueError(f"figure_format: expected one of {list(FIGURE_FORMATS)}, got {fmt!r}")
+    as_choice(fmt, "figure_format", FIGURE_FORMATS)
     token = _FORMAT.set(fmt)
     try:
         yield
@@ -316,12 +316,13 @@ def observer_figure(comp, colors, render=_png):
     return _finish(fig, ax, "t", "||z - ẑ||", "Observer estimation error", log=True, render=render)
 
 
-def build_figures(comp, eigen, ucc=None, workers=None):
+def build_figures(comp, eigen=None, ucc=None, workers=None):
     """All figures of a comparison, in report order, drawn by ``workers`` processes
     (:func:`~ocp_chained.parallel.forked`: Agg is deterministic and the PNGs carry no date,
     so the bytes are the same for any number).
 
-    ``eigen`` is ``(t, eigenvalues of P(t))`` on the horizon (:func:`riccati_eigenvalues`).
+    ``comp``, ``eigen`` and ``ucc`` as :func:`figure_specs` takes them (``eigen``: ``(t,
+    eigenvalues of P(t))`` on the horizon, :func:`riccati_eigenvalues`, with a live comparison).
     """
     specs = figure_specs(comp, eigen, ucc)
     pngs = forked([lambda draw=draw: draw(_png) for *_, draw in specs], workers)

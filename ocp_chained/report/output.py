@@ -1,6 +1,7 @@
 """The files of one report, written into its result folder as one unit."""
 from __future__ import annotations
 
+from ..arguments import as_choice
 from ..compare import write_comparison
 from ..io import ResultFolder
 from .figures import FIGURE_FORMATS
@@ -24,8 +25,7 @@ def write_figures(folder, figures, figure_format="png"):
     ValueError
         ``"figure_format: ..."`` for another format, or a figure not rendered in it.
     """
-    if figure_format not in FIGURE_FORMATS:
-        raise ValueError(f"figure_format: expected one of {list(FIGURE_FORMATS)}, got {figure_format!r}")
+    as_choice(figure_format, "figure_format", FIGURE_FORMATS)
     for k, fig in enumerate(figures, 1):
         if figure_format == "png":
             data = bytes(fig.png)
@@ -37,7 +37,7 @@ def write_figures(folder, figures, figure_format="png"):
         folder.write_bytes(f"figure{k:02d}_{fig.key}.{figure_format}", data)
 
 
-def write_report(comp, out_dir, figures, page, ucc=None, figure_format="png"):
+def write_report(comp, out_dir, figures, page, ucc=None, figure_format="png", arrays=None):
     """Write ``comparison.json``/``.npz``/``.tex``, every figure and ``report.html``.
 
     Parameters
@@ -54,6 +54,9 @@ def write_report(comp, out_dir, figures, page, ucc=None, figure_format="png"):
         The controllability report, saved in ``comparison.npz`` for the ``"ucc"`` figure.
     figure_format : {"png", "svg", "pdf"}, default "png"
         The format of the figure files (:func:`write_figures`).
+    arrays : dict, optional
+        ``comparison.npz``'s arrays if the figures already made them (:func:`write_comparison
+        <ocp_chained.compare.write_comparison>`).
 
     Returns
     -------
@@ -61,6 +64,6 @@ def write_report(comp, out_dir, figures, page, ucc=None, figure_format="png"):
         The path of ``report.html``.
     """
     with ResultFolder.use(out_dir) as folder:
-        write_comparison(comp, folder, ucc=ucc)
+        write_comparison(comp, folder, ucc=ucc, arrays=arrays)
         write_figures(folder, figures, figure_format)
         return folder.write_text("report.html", page)

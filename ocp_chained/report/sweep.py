@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..arguments import as_choice
 from ..io import ResultFolder, check_manifest
 from ..references import cited, format_reference
 from ..sweep.spec import lookup
@@ -697,8 +698,7 @@ def sweep_report(sweep_dir, out_dir=None, progress=None, figure_format="png"):
     ValueError
         When ``sweep_dir`` is not a sweep folder, holds no rows, or ``out_dir`` is it.
     """
-    if figure_format not in FIGURE_FORMATS:
-        raise ValueError(f"--figure-format: expected one of {', '.join(FIGURE_FORMATS)}, got {figure_format!r}")
+    as_choice(figure_format, "figure_format", FIGURE_FORMATS)
     say = progress or (lambda msg: None)
     sweep_dir = Path(sweep_dir)
     out_dir = sweep_dir / "report" if out_dir is None else out_dir

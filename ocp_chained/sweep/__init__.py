@@ -219,7 +219,7 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
     out = Path(tempfile.mkdtemp(prefix="ocp-sweep-")) if out is None else Path(out)
     start = time.perf_counter()
     folder = SweepFolder(out, meta, resume, expected_bytes=_expected_bytes(n, len(columns), problem, names,
-                                                                          optimum, keep_trajectories))
+                                                                          optimum, keep_trajectories, solver))
     if folder.recomputed:
         warnings.warn(f"--resume: {len(folder.recomputed)} damaged chunk file(s) removed "
                       f"({', '.join(folder.recomputed[:3])}{', ...' if len(folder.recomputed) > 3 else ''}): "
@@ -231,8 +231,9 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
     try:
         x0s = np.full((n, problem.nx), np.nan)
         groups = {}  # each distinct problem built once for both passes
-        _validate(problem, grid, x0s, groups, first_of_each_problem=True)  # the quick errors first
-        _validate_laws(problem, grid, groups, names, explicit=laws is not None)
+        firsts = {}
+        _validate(problem, grid, x0s, groups, firsts)  # the quick errors first
+        _validate_laws(grid, groups, firsts, names, explicit=laws is not None)
         run = make_executor(executor, workers, scheduler)
         _validate(problem, grid, x0s, groups)
         meta.update(executor=run.name, workers=run.workers)
@@ -265,7 +266,7 @@ def sweep(problem, over, *, laws=None, optimum=True, executor=None, workers=None
     return Sweep(out, meta, computed=computed, elapsed=time.perf_counter() - start)
 
 
-def _expected_bytes(n, n_columns, problem, laws, optimum, keep_trajectories):
+def _expected_bytes(n, n_columns, problem, laws, optimum, keep_trajectories, solver):
     """About the size of a sweep's files: 40 bytes a cell (CSV text, NPZ, the parts), and with
     ``keep_trajectories`` each point's t, x, u (8 bytes a number, the parts and the final NPZ:
     twice) of the optimum (its mesh: N (degree + 1) + 1 times) and of every law
@@ -275,7 +276,7 @@ def _expected_bytes(n, n_columns, problem, laws, optimum, keep_trajectories):
         from ..presets import resolve_settings
 
         width = 1 + problem.nx + problem.nu
-        settings = resolve_settings(problem)
+        settings = resolve_settings(problem, solver)
         times = (len(laws) * LAW_POINTS
                  + ((settings.N if problem.grid is None else problem.grid.size - 1) * (settings.degree + 1) + 1
                     if optimum else 0))
@@ -312,11 +313,12 @@ def _task(settings, grid, chunk, size, x0s, problem):
     return {**settings, "chunk": chunk, "points": points}
 
 
-def _validate(problem, grid, x0s, groups, first_of_each_problem=False):
+def _validate(problem, grid, x0s, groups, firsts=None):
     """Validate every point's problem before any work, filling its initial state into the
-    rows of ``x0s`` that are still NaN; with ``first_of_each_problem`` only the first point
-    of each distinct problem (initial state aside), which finds most bad values at once.
-    ``groups`` (structural overrides as JSON -> problem, or None) is filled and reused.
+    rows of ``x0s`` that are still NaN; with ``firsts`` (a dict, filled: structural overrides
+    as JSON -> the point) only the first point of each distinct problem (initial state
+    aside), which finds most bad values at once. ``groups`` (structural overrides as JSON ->
+    problem, or None) is filled and reused.
 
     Raises
     ------
@@ -324,17 +326,16 @@ def _validate(problem, grid, x0s, groups, first_of_each_problem=False):
         ``"--over KEY=VALUE: ..."`` naming the swept key (and value) the problem rejects.
     """
     from ..problem import ProblemError
-    seen = set()
     for i in range(grid.size):
         if not np.isnan(x0s[i, 0]):
             continue
         try:
             structural, initial = point_overrides(grid, i, problem.source_data)
             key = json.dumps(structural, sort_keys=True)
-            if first_of_each_problem:
-                if key in seen:
+            if firsts is not None:
+                if key in firsts:
                     continue
-                seen.add(key)
+                firsts[key] = i
             if key not in groups:  # each distinct problem validated in full once ...
                 try:
                     groups[key] = problem.with_overrides(structural) if structural else problem
@@ -351,11 +352,12 @@ def _validate(problem, grid, x0s, groups, first_of_each_problem=False):
             raise ValueError(f"--over {named} (point {i}): {exc}") from None
 
 
-def _validate_laws(problem, grid, groups, names, explicit):
-    """Check the laws at each distinct problem of the grid before any work: the ``[laws.NAME]``
-    tables (unknown keys, kinds, non-finite values), that every law named explicitly applies,
-    and, where the problem gives a law parameters (its file or a swept ``laws.*`` key), that
-    the law builds with them (the factories check the ranges).
+def _validate_laws(grid, groups, firsts, names, explicit):
+    """Check the laws at each distinct problem of the grid (``groups``, at their first points
+    ``firsts``: :func:`_validate`) before any work: the ``[laws.NAME]`` tables (unknown keys,
+    kinds, non-finite values), that every law named explicitly applies, and, where the
+    problem gives a law parameters (its file or a swept ``laws.*`` key), that the law builds
+    with them (the factories check the ranges).
 
     Raises
     ------
@@ -365,13 +367,7 @@ def _validate_laws(problem, grid, groups, names, explicit):
     """
     from ..laws import applicable_laws, check_problem_laws, make_problem_law
 
-    seen = set()
-    for i in range(grid.size):
-        structural, _ = point_overrides(grid, i, problem.source_data)
-        key = json.dumps(structural, sort_keys=True)
-        if key in seen:
-            continue
-        seen.add(key)
+    for key, i in firsts.items():
         group = groups.get(key)
         if group is None:  # (its problem needs the point's initial state: the workers report it)
             continue
@@ -454,6 +450,7 @@ class Sweep:
 
     def summary_lines(self):
         """A short summary: points, optimum statuses, per law the status counts and gaps."""
+        from ..notebook import status_counts
         m = self.meta
         wanted = ["optimal.status"] + [f"{law}.{f}" for law in m["laws"] for f in ("status", "gap")]
         a = self.arrays(wanted)  # (not the trajectories a sweep may keep)
@@ -461,11 +458,11 @@ class Sweep:
                  + ", ".join(o["key"] for o in m["over"])
                  + f" ({m['combine']}); {self.computed} computed now in {self.elapsed:.1f} s"]
         if m["optimum"]:
-            lines.append("  optimum: " + _counts(a["optimal.status"]))
+            lines.append("  optimum: " + status_counts(a["optimal.status"]))
         for name in m["laws"]:
             gap = a.get(f"{name}.gap", np.zeros(0))
             gap = gap[np.isfinite(gap)]
-            text = f"  {name}: " + _counts(a[f"{name}.status"])
+            text = f"  {name}: " + status_counts(a[f"{name}.status"])
             if gap.size:
                 text += f"; gap median {100 * np.median(gap):+.3f}%, max {100 * gap.max():+.3f}%"
             lines.append(text)
@@ -516,7 +513,3 @@ class Sweep:
             raise ValueError(f"key: {key!r} is not a figure of this sweep; expected one of {list(specs)}")
         return specs[key](lambda fig: fig)
 
-
-def _counts(statuses):
-    names, counts = np.unique(np.asarray(statuses, dtype=str), return_counts=True)
-    return ", ".join(f"{c} {s}" for s, c in zip(names, counts))

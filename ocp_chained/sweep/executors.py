@@ -230,9 +230,7 @@ def make_executor(executor=None, workers=None, scheduler=None):
     executor = executor or ("dask" if scheduler else "local")
     if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
         raise ValueError(f"--workers: expected a whole number >= 1, got {workers!r}")
-    if scheduler:
-        check_scheduler_address(scheduler)
-    else:
+    if not scheduler:  # (a scheduler's address: checked at the sweep's door, check_scheduler_address)
         workers = capped_workers(workers)
     if executor == "local":
         if scheduler:

@@ -100,7 +100,8 @@ class SweepFolder:
                                      "chunks were removed when it finished, so run it again into another "
                                      "--out") from None
                 self.meta = old
-            self.recomputed = _remove_damaged_parts(self.parts, list(meta.get("columns", ()))) if old else []
+            self.recomputed = (_remove_damaged_parts(self.parts, list(meta.get("columns", ())))
+                               if old and not self.finished else [])
         except BaseException:
             self._folder.abandon()
             raise
